@@ -292,22 +292,6 @@ uint32_t read_index(const tinygltf::Model& model, const tinygltf::Accessor& acce
     }
 }
 
-/// Adds a triangle; when OpenMesh refuses it (non-manifold), adds it with fresh copies of its
-/// vertices so no triangle is lost (the same rule as marching cubes, see io/mesh.hpp).
-void add_triangle(TriMesh& mesh, TriMesh::VertexHandle a, TriMesh::VertexHandle b,
-                  TriMesh::VertexHandle c) {
-    if (a == b || b == c || a == c) return;
-    if (mesh.add_face(a, b, c).is_valid()) return;
-    TriMesh::VertexHandle copies[3];
-    const TriMesh::VertexHandle original[3] = {a, b, c};
-    for (int k = 0; k < 3; ++k) {
-        copies[k] = mesh.add_vertex(mesh.point(original[k]));
-        mesh.set_normal(copies[k], mesh.normal(original[k]));
-        mesh.set_color(copies[k], mesh.color(original[k]));
-    }
-    mesh.add_face(copies[0], copies[1], copies[2]);
-}
-
 /// Reads the first mesh of a .glb (as written by write_glb; node transforms are ignored).
 TriMesh read_glb(const std::string& path) {
     tinygltf::Model model;
@@ -358,7 +342,7 @@ TriMesh read_glb(const std::string& path) {
                     v[k] = read_index(model, idx, t + size_t(k));
                     if (v[k] >= handles.size()) throw std::runtime_error("index out of range");
                 }
-                add_triangle(mesh, handles[v[0]], handles[v[1]], handles[v[2]]);
+                add_triangle_keep(mesh, handles[v[0]], handles[v[1]], handles[v[2]]);
             }
         }
     } catch (const std::exception& e) {

@@ -93,6 +93,13 @@ RangeTiles project_leaves(const tsdf::Volume& volume, const Intrinsics& K,
     return tiles;
 }
 
+template <class T>
+void resize(Image<T>& image, const Intrinsics& K) {
+    image.width = K.width;
+    image.height = K.height;
+    image.data.resize(size_t(K.width) * size_t(K.height));
+}
+
 enum class March { kHit, kMiss, kInside };
 
 /// One ray o + t * dir in index space, t = camera depth. Returns the refined crossing in t_hit.
@@ -101,23 +108,69 @@ struct Ray {
     float length_per_t;  ///< metres travelled per unit of t
 };
 
+/// Crossing between a positive sample (ta, fa) and a non-positive one (tb, fb): linear
+/// interpolation, then one secant step on a fresh sample.
+float refine(tsdf::FloatSampler& sampler, const Ray& ray, float ta, float fa, float tb, float fb) {
+    float tc = ta + (tb - ta) * fa / (fa - fb);
+    float fc = 0;
+    if (sampler.trilinear(ray.o + tc * ray.dir, fc) && fc != 0) {
+        if (fc > 0) {
+            ta = tc;
+            fa = fc;
+        } else {
+            tb = tc;
+            fb = fc;
+        }
+        tc = ta + (tb - ta) * fa / (fa - fb);
+    }
+    return tc;
+}
+
+/// Half-voxel trilinear steps over [ta, tb] looking for a + to - crossing.
+bool fine_scan(tsdf::FloatSampler& sampler, const Ray& ray, float ta, float tb, float step,
+               float& t_hit) {
+    bool have_prev = false;
+    float t_prev = 0, f_prev = 0;
+    for (float t = ta; t <= tb; t += step) {
+        float f = 0;
+        if (!sampler.trilinear(ray.o + t * ray.dir, f)) {
+            have_prev = false;
+            continue;
+        }
+        if (have_prev && f_prev > 0 && f <= 0) {
+            t_hit = refine(sampler, ray, t_prev, f_prev, t, f);
+            return true;
+        }
+        have_prev = true;
+        t_prev = t;
+        f_prev = f;
+    }
+    return false;
+}
+
+/// Marches o + t dir over [t0, t1] to the first + to - crossing. Empty tree nodes are jumped
+/// over; inside leaves the step is 0.8 |f| (the TSDF is at most the distance to the surface),
+/// at least half a voxel; unobserved voxels (weight 0) are crossed in steps of 2 voxels, and a
+/// surface entered from its back after such a gap is looked for again in the gap, finely.
 March march(tsdf::FloatSampler& sampler, const Ray& ray, float t0, float t1, float voxel_size,
             float& t_hit) {
-    const float half_voxel_t = 0.5f * voxel_size / ray.length_per_t;
-    const float voxel_t = 2.0f * half_voxel_t;
+    using Leaf = tsdf::FloatSampler::Leaf;
+    const float per_metre = 1.0f / ray.length_per_t;  // t per metre along the ray
+    const float half_voxel_t = 0.5f * voxel_size * per_metre;
+    const float gap_t = 2.0f * voxel_size * per_metre;
     const float eps_t = 1e-3f * half_voxel_t;
-    float t = t0, t_prev = 0, f_prev = 0;
     const float far = 2.0f * voxel_size;
+    float t = t0, t_prev = 0, f_prev = 0;
+    float t_gap = -1;  // start of the unobserved stretch just crossed, if any
     bool have_prev = false, approximate_prev = false, first = true;
     for (int guard = 0; t <= t1 && guard < 100000; ++guard) {
         const Eigen::Vector3f q = ray.o + t * ray.dir;
         const tsdf::Cell cell = tsdf::cell_of(q);
-        const tsdf::FloatSampler::Leaf* leaf = sampler.leaf(cell.ijk);
+        const Leaf* leaf = sampler.leaf(cell.ijk);
         if (!leaf) {
-            // Empty node: jump to where the ray leaves it (tile of a 128^3 or 8^3 node, or an
-            // empty 4096^3 root region).
-            const int depth = sampler.depth(cell.ijk);
-            const int dim = depth >= 2 ? 8 : depth == 1 ? 128 : 4096;
+            // Empty node: jump to where the ray leaves it (a tile of a 128^3 or 8^3 node, or an
+            // empty 4096^3 root region). Nothing is observed there, so no crossing is lost.
+            const int dim = sampler.empty_size(cell.ijk);
             float t_exit = std::numeric_limits<float>::infinity();
             for (int a = 0; a < 3; ++a) {
                 if (ray.dir[a] == 0) continue;
@@ -127,14 +180,14 @@ March march(tsdf::FloatSampler& sampler, const Ray& ray, float t0, float t1, flo
             }
             t = std::max(t_exit, t) + eps_t;
             have_prev = false;
+            t_gap = -1;
             continue;
         }
         // Far from the surface the nearest voxel alone bounds the distance (it is within
         // sqrt(3)/2 voxel of q): step on it and skip the trilinear blend.
-        const openvdb::Coord nearest(int(std::floor(q.x() + 0.5f)), int(std::floor(q.y() + 0.5f)),
-                                     int(std::floor(q.z() + 0.5f)));
+        const openvdb::Coord nearest = tsdf::nearest_voxel(q);
         if ((nearest & ~7) == leaf->origin()) {
-            const openvdb::Index n = tsdf::FloatSampler::Leaf::coordToOffset(nearest);
+            const openvdb::Index n = Leaf::coordToOffset(nearest);
             const float f_near = leaf->getValue(n);
             if (f_near > far && leaf->isValueOn(n)) {
                 first = false;
@@ -142,39 +195,31 @@ March march(tsdf::FloatSampler& sampler, const Ray& ray, float t0, float t1, flo
                 approximate_prev = true;
                 t_prev = t;
                 f_prev = f_near;
-                t += (0.8f * f_near - voxel_size) / ray.length_per_t;
+                t_gap = -1;
+                t += (0.8f * f_near - voxel_size) * per_metre;
                 continue;
             }
         }
         float v[8];
-        if (!sampler.corners(cell.ijk, v)) {  // unobserved corner: creep on by one voxel
+        if (!sampler.corners(cell.ijk, v)) {
             have_prev = false;
-            t += voxel_t;
+            if (t_gap < 0) t_gap = t;
+            t += gap_t;
             continue;
         }
         const float f = tsdf::blend(v, cell.fx, cell.fy, cell.fz);
+        if (!have_prev && f <= 0 && t_gap >= 0 &&
+            fine_scan(sampler, ray, t_gap, t, half_voxel_t, t_hit)) {
+            return March::kHit;
+        }
+        t_gap = -1;
         if (first && f < 0) return March::kInside;
         first = false;
         if (have_prev && f_prev > 0 && f <= 0) {
-            // Linear interpolation of the crossing, then one secant refinement.
             if (approximate_prev && !sampler.trilinear(ray.o + t_prev * ray.dir, f_prev)) {
                 f_prev = 0.5f * voxel_size;  // unobserved corner there: any positive value
             }
-            float ta = t_prev, fa = f_prev, tb = t, fb = f;
-            float tc = ta + (tb - ta) * fa / (fa - fb);
-            float fc = 0;
-            const Eigen::Vector3f qc = ray.o + tc * ray.dir;
-            if (sampler.trilinear(qc, fc) && fc != 0) {
-                if (fc > 0) {
-                    ta = tc;
-                    fa = fc;
-                } else {
-                    tb = tc;
-                    fb = fc;
-                }
-                tc = ta + (tb - ta) * fa / (fa - fb);
-            }
-            t_hit = tc;
+            t_hit = refine(sampler, ray, t_prev, f_prev, t, f);
             return March::kHit;
         }
         if (have_prev && f_prev < 0 && f >= 0) return March::kMiss;  // left a surface's back
@@ -182,41 +227,73 @@ March march(tsdf::FloatSampler& sampler, const Ray& ray, float t0, float t1, flo
         approximate_prev = false;
         t_prev = t;
         f_prev = f;
-        // The TSDF is (at most) a distance, so a step of 0.8 |f| cannot jump over the surface.
-        t += std::max(0.8f * std::abs(f) / ray.length_per_t, half_voxel_t);
+        t += std::max(0.8f * std::abs(f) * per_metre, half_voxel_t);
+    }
+    return March::kMiss;
+}
+
+/// The crossing near t0 (a range estimate): forwards from t0 when the TSDF is positive there,
+/// else backwards in steps of |f| (a distance bound) until it turns positive. kMiss when t0 is
+/// unobserved or the crossing is not within a truncation band behind t0.
+March search_near(tsdf::FloatSampler& sampler, const Ray& ray, float t0, float t_near, float t_far,
+                  float voxel_size, float truncation, float& t_hit) {
+    float f = 0;
+    if (!sampler.trilinear(ray.o + t0 * ray.dir, f)) return March::kMiss;
+    if (f > 0) return march(sampler, ray, t0, t_far, voxel_size, t_hit);
+    const float per_metre = 1.0f / ray.length_per_t;
+    const float t_limit = std::max(t0 - truncation * per_metre, t_near);
+    float t = t0;
+    while (t > t_limit) {
+        const float t_back = t - std::max(0.8f * -f, 0.5f * voxel_size) * per_metre;
+        float f_back = 0;
+        if (!sampler.trilinear(ray.o + t_back * ray.dir, f_back)) return March::kMiss;
+        if (f_back > 0) {
+            t_hit = refine(sampler, ray, t_back, f_back, t, f);
+            return March::kHit;
+        }
+        t = t_back;
+        f = f_back;
     }
     return March::kMiss;
 }
 
 Rgb8 to_rgb8(const Eigen::Vector3f& c) {
     Rgb8 r;
-    for (int k = 0; k < 3; ++k) r[k] = uint8_t(std::lround(std::clamp(c[k], 0.0f, 255.0f)));
+    for (int k = 0; k < 3; ++k) r[k] = uint8_t(std::clamp(c[k], 0.0f, 255.0f) + 0.5f);
     return r;
 }
 
 }  // namespace
 
-Prediction raycast(const tsdf::Volume& volume, const Intrinsics& K,
-                   const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config,
-                   const Prediction* previous) {
-    Prediction out;
+void raycast_into(const tsdf::Volume& volume, const Intrinsics& K,
+                  const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config,
+                  const Prediction* previous, Prediction& out) {
+    // Checked before `out` changes: it may be *previous.
+    const bool use_previous =
+        previous && previous->depth.width == K.width && previous->depth.height == K.height;
     out.K = K;
     out.T_world_camera = T_world_camera;
-    out.vertices = PointMap(K.width, K.height, invalid_point());
-    out.normals = PointMap(K.width, K.height, invalid_point());
-    out.color = ColorImage(K.width, K.height, Rgb8(0, 0, 0));
-    out.depth = Image<float>(K.width, K.height, 0.0f);
-    if (!K.is_valid() || volume.tsdf->tree().empty()) return out;
+    resize(out.vertices, K);
+    resize(out.normals, K);
+    resize(out.color, K);
+    resize(out.depth, K);
+    if (!K.is_valid() || volume.tsdf->tree().empty()) {
+        std::fill(out.vertices.data.begin(), out.vertices.data.end(), invalid_point());
+        std::fill(out.normals.data.begin(), out.normals.data.end(), invalid_point());
+        std::fill(out.color.data.begin(), out.color.data.end(), Rgb8(0, 0, 0));
+        std::fill(out.depth.data.begin(), out.depth.data.end(), 0.0f);
+        return;
+    }
 
     const Eigen::Isometry3f T_wc = T_world_camera.cast<float>();
     const RangeTiles tiles = project_leaves(volume, K, T_wc.inverse(), config);
-    const bool use_previous = previous && previous->depth.width == K.width &&
-                              previous->depth.height == K.height;
     const float vs = volume.config().voxel_size, inv_vs = 1.0f / vs;
     const float trunc = volume.config().truncation;
     const Eigen::Matrix3f R = T_wc.linear();
     const Eigen::Vector3f centre = T_wc.translation();
     const Eigen::Vector3f o = centre * inv_vs;
+    const float cx = float(K.cx), cy = float(K.cy), inv_fx = float(1 / K.fx),
+                inv_fy = float(1 / K.fy);
 
     // Square blocks of pixels: their rays share few leaves, which then stay in cache.
     using Block = tbb::blocked_range2d<int>;
@@ -225,22 +302,32 @@ Prediction raycast(const tsdf::Volume& volume, const Intrinsics& K,
         tsdf::ColorSampler color_sampler(*volume.color);
         for (int v = block.rows().begin(); v != block.rows().end(); ++v) {
             for (int u = block.cols().begin(); u != block.cols().end(); ++u) {
+                // Every pixel is written exactly once, hit or miss: `out` may hold old data.
+                const float d_prev = use_previous ? previous->depth(u, v) : 0.0f;
+                out.vertices(u, v) = invalid_point();
+                out.normals(u, v) = invalid_point();
+                out.color(u, v) = Rgb8(0, 0, 0);
+                out.depth(u, v) = 0.0f;
                 const size_t tile = size_t(v / kTile) * tiles.width + size_t(u / kTile);
                 const float t_near = std::max(tiles.near[tile], config.min_depth);
                 const float t_far = std::min(tiles.far[tile], config.max_depth);
                 if (!(t_near <= t_far)) continue;
-                const Eigen::Vector3f r_cam(float((u - K.cx) / K.fx), float((v - K.cy) / K.fy),
+                const Eigen::Vector3f r_cam((float(u) - cx) * inv_fx, (float(v) - cy) * inv_fy,
                                             1.0f);
                 const Eigen::Vector3f r_world = R * r_cam;
                 const Ray ray{o, r_world * inv_vs, r_cam.norm()};
                 float t_hit = 0;
                 March result = March::kMiss;
-                const float d_prev = use_previous ? previous->depth(u, v) : 0.0f;
                 if (d_prev > 0) {
-                    // Range estimate from the last prediction; search the rest of the ray
-                    // (in front of it) only when the surface is not found behind it.
-                    const float t_start = std::max(d_prev - 2.0f * trunc, t_near);
-                    result = march(sampler, ray, t_start, t_far, vs, t_hit);
+                    // Range estimate from the last prediction: the surface moved a little at
+                    // most, so look for it from there, forwards or backwards; failing that,
+                    // march from a truncation band before it, then over the rest of the ray.
+                    result = search_near(sampler, ray, std::clamp(d_prev, t_near, t_far), t_near,
+                                         t_far, vs, trunc, t_hit);
+                    const float t_start = std::max(d_prev - trunc, t_near);
+                    if (result != March::kHit) {
+                        result = march(sampler, ray, t_start, t_far, vs, t_hit);
+                    }
                     if (result != March::kHit && t_start > t_near) {
                         result = march(sampler, ray, t_near, std::min(t_start + trunc, t_far), vs,
                                        t_hit);
@@ -251,9 +338,15 @@ Prediction raycast(const tsdf::Volume& volume, const Intrinsics& K,
                 if (result != March::kHit) continue;
                 const Eigen::Vector3f q_hit = ray.o + t_hit * ray.dir;
                 // Normal: central differences of trilinear samples (the analytic gradient of
-                // the trilinear cell is cheaper but visibly faceted: 1.7 vs 0.6 degrees median).
+                // the trilinear cell alone is visibly faceted: 1.7 vs 0.6 degrees median), or
+                // that cell gradient next to unobserved voxels.
                 Eigen::Vector3f g;
-                if (!tsdf::central_gradient(sampler, q_hit, 0.0f, g)) continue;
+                if (!tsdf::central_gradient(sampler, q_hit, g)) {
+                    const tsdf::Cell cell = tsdf::cell_of(q_hit);
+                    float corner[8];
+                    if (!sampler.corners(cell.ijk, corner)) continue;
+                    g = tsdf::blend_gradient(corner, cell.fx, cell.fy, cell.fz);
+                }
                 const float norm = g.norm();
                 if (!(norm > 0)) continue;
                 Eigen::Vector3f n = g / norm;
@@ -262,15 +355,19 @@ Prediction raycast(const tsdf::Volume& volume, const Intrinsics& K,
                 out.normals(u, v) = n;
                 out.depth(u, v) = t_hit;
                 if (config.compute_color) {
-                    const tsdf::Cell cell = tsdf::cell_of(q_hit);
-                    openvdb::Vec3f c[8];
-                    color_sampler.corner_values(cell.ijk, c);
-                    const openvdb::Vec3f rgb = tsdf::blend(c, cell.fx, cell.fy, cell.fz);
+                    const openvdb::Vec3f rgb = color_sampler.trilinear_any(q_hit);
                     out.color(u, v) = to_rgb8({rgb.x(), rgb.y(), rgb.z()});
                 }
             }
         }
     });
+}
+
+Prediction raycast(const tsdf::Volume& volume, const Intrinsics& K,
+                   const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config,
+                   const Prediction* previous) {
+    Prediction out;
+    raycast_into(volume, K, T_world_camera, config, previous, out);
     return out;
 }
 

@@ -89,8 +89,13 @@ FrameResult Scanner::process(const Frame& frame) {
         out.ms[kIntegrate] = ms_since(t0);
 
         t0 = Clock::now();
-        prediction_ = raycast::raycast(volume_, K_, T, config_.raycast,
-                                       prediction_ ? &*prediction_ : nullptr);
+        // In place: each pixel starts its ray from its own previous depth, and the images
+        // are reused rather than allocated every frame.
+        if (prediction_) {
+            raycast::raycast_into(volume_, K_, T, config_.raycast, &*prediction_, *prediction_);
+        } else {
+            prediction_ = raycast::raycast(volume_, K_, T, config_.raycast);
+        }
         out.ms[kRaycast] = ms_since(t0);
 
         if (frames_seen_ > 0) velocity_ = T_last_.inverse() * T;

@@ -245,3 +245,34 @@ TEST(MeshIo, ReadsStanfordModelsWhenPresent) {
     // No normals in the file: computed from faces, so unit length.
     EXPECT_NEAR(bunny.normal(bunny.vertex_handle(0)).norm(), 1.0f, 1e-4f);
 }
+
+// Three triangles on one edge make it non-manifold: the third goes onto copies of its vertices,
+// which must carry the originals' position, normal and colour even when adding them grows the
+// mesh's property arrays (a reference into them would dangle; this once gave 1e26 coordinates).
+TEST(MeshIo, NonManifoldTriangleIsKeptOnExactCopies) {
+    TriMesh mesh;  // no reserve(): every add_vertex may reallocate
+    std::vector<TriMesh::VertexHandle> v;
+    for (int i = 0; i < 5; ++i) {
+        v.push_back(mesh.add_vertex(TriMesh::Point(float(i), float(i * i), 0.5f * float(i))));
+        mesh.set_normal(v.back(), TriMesh::Normal(0, 0, 1));
+        mesh.set_color(v.back(), TriMesh::Color(uint8_t(10 * i), 20, 30));
+    }
+    for (int rep = 0; rep < 64; ++rep) {  // many copies, so the arrays do grow
+        add_triangle_keep(mesh, v[0], v[1], v[2]);
+        add_triangle_keep(mesh, v[1], v[0], v[3]);
+        add_triangle_keep(mesh, v[0], v[1], v[4]);
+    }
+    add_triangle_keep(mesh, v[2], v[2], v[3]);  // degenerate: dropped
+    EXPECT_EQ(mesh.n_faces(), 3u * 64u);
+    for (const auto f : mesh.faces()) {
+        for (const auto vh : mesh.fv_range(f)) {
+            const TriMesh::Point p = mesh.point(vh);
+            const int i = int(std::lround(p[0]));
+            ASSERT_GE(i, 0);
+            ASSERT_LT(i, 5);
+            EXPECT_EQ(p, TriMesh::Point(float(i), float(i * i), 0.5f * float(i)));
+            EXPECT_EQ(mesh.normal(vh), TriMesh::Normal(0, 0, 1));
+            EXPECT_EQ(mesh.color(vh), TriMesh::Color(uint8_t(10 * i), 20, 30));
+        }
+    }
+}

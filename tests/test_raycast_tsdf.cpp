@@ -80,8 +80,10 @@ Comparison compare_sphere(const Prediction& pred, const DepthImage& truth, doubl
             EXPECT_LT(n.dot(p - eye), 0.0f) << "normals face the camera";
             const double cosine = std::min(1.0f, n.dot(p.normalized()));
             c.normal_error_deg.push_back(std::acos(cosine) * 180 / M_PI);
-            const double incidence = std::acos(std::abs((p - eye).normalized().dot(p.normalized())));
-            if (incidence < M_PI / 3) c.normal_error_frontal_deg.push_back(c.normal_error_deg.back());
+            const double incidence =
+                std::acos(std::abs((p - eye).normalized().dot(p.normalized())));
+            if (incidence < M_PI / 3)
+                c.normal_error_frontal_deg.push_back(c.normal_error_deg.back());
         }
     }
     return c;
@@ -110,7 +112,8 @@ TEST(RaycastTsdf, SphereFusedFromAllAroundMatchesAnalyticDepth) {
     // Views from all sides: each surface point is also seen at grazing angles, whose projective
     // distances are too long, so the fused surface is less exact than a scan's.
     const double r = 0.3;
-    const tsdf::Volume vol = fused_sphere(r, test::sphere_of_eyes(20, 1.0, Eigen::Vector3d::Zero()));
+    const tsdf::Volume vol =
+        fused_sphere(r, test::sphere_of_eyes(20, 1.0, Eigen::Vector3d::Zero()));
     const Intrinsics K = make_intrinsics(640, 480, 525);
     const auto T = look_at({0.3, -0.4, -0.8}, {0.02, 0.0, 0.01});
     const DepthImage truth = render_depth(test::sphere(Eigen::Vector3d::Zero(), r), K, T);
@@ -145,6 +148,20 @@ TEST(RaycastTsdf, PreviousPredictionGivesTheSameResult) {
         }
         EXPECT_GT(hits, 20000);
         EXPECT_LT(differ, hits / 200);
+    }
+    // In place, into the previous prediction itself: the same as into a fresh one.
+    const auto T1 = look_at({0.02, -0.11, -0.89}, {0.01, 0.0, 0.0});
+    const Prediction fresh = raycast(vol, K, T1, {}, &first);
+    Prediction in_place = first;
+    raycast_into(vol, K, T1, {}, &in_place, in_place);
+    EXPECT_EQ(in_place.depth.data, fresh.depth.data);
+    EXPECT_TRUE(in_place.T_world_camera.isApprox(T1));
+    for (size_t i = 0; i < fresh.depth.size(); ++i) {
+        ASSERT_EQ(valid(in_place.normals.data[i]), valid(fresh.normals.data[i]));
+        if (valid(fresh.normals.data[i])) {
+            ASSERT_EQ(in_place.normals.data[i], fresh.normals.data[i]);
+            ASSERT_EQ(in_place.vertices.data[i], fresh.vertices.data[i]);
+        }
     }
 }
 

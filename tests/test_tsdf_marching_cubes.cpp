@@ -114,6 +114,11 @@ TEST(MarchingCubesMesh, SphereIsClosedAndAccurate) {
     const Volume vol = fused_sphere(r, 26);
     const TriMesh mesh = vol.extract_mesh();
     ASSERT_GT(mesh.n_faces(), 10000u);
+    const MeshArrays arrays = vol.extract_mesh_arrays();
+    EXPECT_EQ(arrays.positions.size(), mesh.n_vertices());  // no face needed copied vertices
+    EXPECT_EQ(arrays.normals.size(), mesh.n_vertices());
+    EXPECT_EQ(arrays.colors.size(), mesh.n_vertices());
+    EXPECT_EQ(arrays.triangles.size(), mesh.n_faces());
 
     // Closed 2-manifold: no boundary, every edge between two faces, no duplicated vertex.
     for (auto h : mesh.halfedges()) ASSERT_FALSE(mesh.is_boundary(h));
@@ -180,7 +185,8 @@ TEST(MarchingCubesMesh, SingleViewCapIsAccurate) {
         if (p.z() > -0.2f) continue;  // within ~48 degrees of the view direction
         EXPECT_NEAR(p.norm(), r, 0.5e-3);
         const auto n = mesh.normal(v);
-        EXPECT_GT(Eigen::Vector3f(n[0], n[1], n[2]).dot(p.normalized()), std::cos(1.5 * M_PI / 180));
+        EXPECT_GT(Eigen::Vector3f(n[0], n[1], n[2]).dot(p.normalized()),
+                  std::cos(1.5 * M_PI / 180));
         ++checked;
     }
     EXPECT_GT(checked, 1000);
@@ -208,7 +214,7 @@ TEST(MarchingCubesMesh, ColouredWallAndMinWeight) {
         const Eigen::Vector3f p = point(mesh, v);
         EXPECT_NEAR(p.z(), 1.2f, 1e-3f);
         const auto n = mesh.normal(v);
-        EXPECT_LT(n[2], -0.99f);  // towards the camera, i.e. positive distance
+        EXPECT_LT(n[2], -0.99f);                // towards the camera, i.e. positive distance
         if (std::abs(p.x()) < 0.03f) continue;  // the colour edge is blurred by a voxel or two
         const auto c = mesh.color(v);
         if (p.x() < 0) {

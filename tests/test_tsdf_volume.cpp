@@ -76,7 +76,7 @@ TEST(TsdfVolume, TiltedPlaneZeroCrossing) {
     const double offset = n.dot(on_plane);
     Volume vol;
     for (const auto& eye : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.2, 0.1, 0.1),
-                                      Eigen::Vector3d(-0.15, 0.05, 0.2)}) {
+                            Eigen::Vector3d(-0.15, 0.05, 0.2)}) {
         const auto T = look_at(eye, on_plane);
         vol.integrate(render_depth(test::plane(n, offset), K, T), {}, K, T);
     }
@@ -113,7 +113,8 @@ RadiusError sphere_radius_error(const VolumeConfig& cfg, int views) {
     RadiusError err;
     const int n = 200;
     for (int i = 0; i < n; ++i) {
-        const Eigen::Vector3f dir = Eigen::Vector3f(gauss(rng), gauss(rng), gauss(rng)).normalized();
+        const Eigen::Vector3f dir =
+            Eigen::Vector3f(gauss(rng), gauss(rng), gauss(rng)).normalized();
         Eigen::Vector3f hit;
         EXPECT_TRUE(zero_crossing(vol, dir * 0.36f, dir * 0.24f, hit)) << dir.transpose();
         const double e = double(hit.norm()) - r;
@@ -142,9 +143,7 @@ TEST(TsdfVolume, WeightsAccumulateAndAreCapped) {
     cfg.max_weight = 3;
     Volume vol(cfg);
     const auto depth = render_depth(test::plane({0, 0, 1}, 1.0), K, Eigen::Isometry3d::Identity());
-    auto weight_at_wall = [&] {
-        return vol.weight->tree().getValue(openvdb::Coord(0, 0, 100));
-    };
+    auto weight_at_wall = [&] { return vol.weight->tree().getValue(openvdb::Coord(0, 0, 100)); };
     EXPECT_EQ(weight_at_wall(), 0.0f);
     vol.integrate(depth, {}, K, Eigen::Isometry3d::Identity());
     EXPECT_EQ(weight_at_wall(), 1.0f);
@@ -185,8 +184,9 @@ TEST(TsdfVolume, ColourIsAveraged) {
     EXPECT_NEAR(c.x(), 150.0f, 1e-3f);
     EXPECT_NEAR(c.y(), 75.0f, 1e-3f);
     EXPECT_NEAR(c.z(), 125.0f, 1e-3f);
-    EXPECT_THROW(vol.integrate(depth, ColorImage(10, 10, Rgb8(0, 0, 0)), K, Eigen::Isometry3d::Identity()),
-                 std::invalid_argument);
+    EXPECT_THROW(
+        vol.integrate(depth, ColorImage(10, 10, Rgb8(0, 0, 0)), K, Eigen::Isometry3d::Identity()),
+        std::invalid_argument);
 }
 
 TEST(TsdfVolume, SaveLoadRoundTrip) {
@@ -203,7 +203,8 @@ TEST(TsdfVolume, SaveLoadRoundTrip) {
     const auto depth = render_depth(test::sphere(Eigen::Vector3d::Zero(), 0.3), K, T);
     vol.integrate(depth, ColorImage(K.width, K.height, Rgb8(10, 20, 30)), K, T);
 
-    const auto path = (std::filesystem::temp_directory_path() / "vscan_test_tsdf_volume.vdb").string();
+    const auto path =
+        (std::filesystem::temp_directory_path() / "vscan_test_tsdf_volume.vdb").string();
     vol.save(path);
     const Volume back = Volume::load(path);
     std::filesystem::remove(path);
@@ -232,6 +233,21 @@ TEST(TsdfVolume, SaveLoadRoundTrip) {
         }
     }
     EXPECT_GT(compared, 50);
+}
+
+TEST(TsdfVolume, CloneIsIndependent) {
+    const Intrinsics K = make_intrinsics(160, 120, 131.25);
+    Volume vol;
+    const auto depth = render_depth(test::plane({0, 0, 1}, 1.0), K, Eigen::Isometry3d::Identity());
+    vol.integrate(depth, {}, K, Eigen::Isometry3d::Identity());
+    Volume copy = vol.clone();
+    const Volume shared = vol;  // a plain copy shares the grids
+    EXPECT_EQ(copy.leaf_count(), vol.leaf_count());
+    copy.integrate(render_depth(test::plane({0, 0, 1}, 1.5), K, Eigen::Isometry3d::Identity()), {},
+                   K, Eigen::Isometry3d::Identity());
+    EXPECT_GT(copy.leaf_count(), vol.leaf_count());
+    EXPECT_EQ(vol.weight->tree().getValue(openvdb::Coord(0, 0, 100)), 1.0f);
+    EXPECT_EQ(shared.tsdf, vol.tsdf);
 }
 
 TEST(TsdfVolume, LoadMissingFileThrowsNamingIt) {

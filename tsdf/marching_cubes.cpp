@@ -24,9 +24,9 @@ namespace vscan::tsdf {
 namespace {
 
 using FloatLeaf = openvdb::FloatTree::LeafNodeType;
-constexpr int kDim = 8;          // leaf size in voxels
+constexpr int kDim = 8;           // leaf size in voxels
 constexpr int kBlock = kDim + 1;  // a leaf plus its +x/+y/+z neighbour layer
-constexpr int kKeyBits = 20;     // per axis: 2^20 voxels = 10 km at 1 cm
+constexpr int kKeyBits = 20;      // per axis: 2^20 voxels = 10 km at 1 cm
 // Keep a vertex off the cube corners so that no two vertices coincide (exact zeros).
 constexpr float kMinEdgeT = 1e-4f;
 
@@ -60,8 +60,8 @@ struct Block {
     std::array<uint8_t, kBlock * kBlock * kBlock> ok;
 };
 
-void load_block(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight,
-                float min_weight, Block& b) {
+void load_block(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight, float min_weight,
+                Block& b) {
     const openvdb::Coord o = leaf.origin();
     const FloatLeaf* wleaf = weight.probeConstLeaf(o);
     const float* tv = leaf.buffer().data();
@@ -156,9 +156,9 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
                 int corner_index[8];
                 int config = 0;
                 for (int c = 0; c < 8; ++c) {
-                    corner_index[c] = block_index(x + mc::kCornerOffset[c][0],
-                                                  y + mc::kCornerOffset[c][1],
-                                                  z + mc::kCornerOffset[c][2]);
+                    corner_index[c] =
+                        block_index(x + mc::kCornerOffset[c][0], y + mc::kCornerOffset[c][1],
+                                    z + mc::kCornerOffset[c][2]);
                     if (b.value[corner_index[c]] < 0) config |= 1 << c;
                 }
                 if (config == 0 || config == 255) continue;
@@ -171,8 +171,8 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
                     for (int m = 0; m < 3; ++m) {
                         const int e = tris[size_t(k + m)];
                         const int* lo = mc::kCornerOffset[mc::kEdgeCorners[e][0]];
-                        tri[size_t(m)] = key(o.offsetBy(x + lo[0], y + lo[1], z + lo[2]),
-                                             mc::edge_axis(e));
+                        tri[size_t(m)] =
+                            key(o.offsetBy(x + lo[0], y + lo[1], z + lo[2]), mc::edge_axis(e));
                     }
                     out.triangles.push_back(tri);
                 }
@@ -183,18 +183,18 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
 
 Rgb8 to_rgb8(const Eigen::Vector3f& c) {
     Rgb8 r;
-    for (int k = 0; k < 3; ++k) r[k] = uint8_t(std::lround(std::clamp(c[k], 0.0f, 255.0f)));
+    for (int k = 0; k < 3; ++k) r[k] = uint8_t(std::clamp(c[k], 0.0f, 255.0f) + 0.5f);
     return r;
 }
 
 }  // namespace
 
-TriMesh Volume::extract_mesh(float min_weight) const {
-    TriMesh mesh;
+MeshArrays Volume::extract_mesh_arrays(float min_weight) const {
+    MeshArrays out;
     std::vector<const FloatLeaf*> leaves;
     tsdf->tree().getNodes(leaves);
     openvdb::CoordBBox bbox;
-    if (leaves.empty() || !tsdf->tree().evalLeafBoundingBox(bbox)) return mesh;
+    if (leaves.empty() || !tsdf->tree().evalLeafBoundingBox(bbox)) return out;
     const openvdb::Coord extent = bbox.dim();
     if (extent.x() >= (1 << kKeyBits) - 1 || extent.y() >= (1 << kKeyBits) - 1 ||
         extent.z() >= (1 << kKeyBits) - 1) {
@@ -210,16 +210,17 @@ TriMesh Volume::extract_mesh(float min_weight) const {
         Block block;
         for (size_t i = r.begin(); i != r.end(); ++i) {
             if (leaves[i]->isEmpty()) continue;
-            mesh_leaf(*leaves[i], tsdf_acc, weight_acc, color_acc, min_weight,
-                      config_.voxel_size, key, block, parts[i]);
+            mesh_leaf(*leaves[i], tsdf_acc, weight_acc, color_acc, min_weight, config_.voxel_size,
+                      key, block, parts[i]);
         }
     });
 
     // Number the vertices in leaf order (deterministic), then resolve triangle keys by sorting.
     size_t n_vertices = 0, n_triangles = 0;
-    std::vector<size_t> vertex_offset(parts.size());
+    std::vector<size_t> vertex_offset(parts.size()), triangle_offset(parts.size());
     for (size_t i = 0; i < parts.size(); ++i) {
         vertex_offset[i] = n_vertices;
+        triangle_offset[i] = n_triangles;
         n_vertices += parts[i].vertices.size();
         n_triangles += parts[i].triangles.size();
     }
@@ -230,54 +231,63 @@ TriMesh Volume::extract_mesh(float min_weight) const {
         }
     });
     tbb::parallel_sort(index_of.begin(), index_of.end());
-    auto lookup = [&](uint64_t k) -> int64_t {
-        auto it = std::lower_bound(index_of.begin(), index_of.end(),
-                                   std::pair<uint64_t, uint32_t>{k, 0});
-        return (it != index_of.end() && it->first == k) ? int64_t(it->second) : -1;
-    };
-    std::vector<std::array<int64_t, 3>> triangles;
-    triangles.reserve(n_triangles);
-    for (const LeafMesh& part : parts) {
-        for (const auto& t : part.triangles) {
-            const std::array<int64_t, 3> tri{lookup(t[0]), lookup(t[1]), lookup(t[2])};
-            if (tri[0] < 0 || tri[1] < 0 || tri[2] < 0) continue;  // cannot happen; be safe
-            triangles.push_back(tri);
+    // Every key a triangle names is a cut edge with both ends observed, which its owner leaf
+    // emitted; -1 marks the impossible miss, and such a triangle is dropped.
+    std::vector<Eigen::Vector3i> triangles(n_triangles);
+    tbb::parallel_for(size_t(0), parts.size(), [&](size_t i) {
+        for (size_t k = 0; k < parts[i].triangles.size(); ++k) {
+            Eigen::Vector3i& tri = triangles[triangle_offset[i] + k];
+            for (int m = 0; m < 3; ++m) {
+                const uint64_t edge = parts[i].triangles[k][size_t(m)];
+                auto it = std::lower_bound(index_of.begin(), index_of.end(),
+                                           std::pair<uint64_t, uint32_t>{edge, 0});
+                tri[m] = (it != index_of.end() && it->first == edge) ? int(it->second) : -1;
+            }
         }
-    }
+    });
 
     // Vertices on a cut edge whose cubes were all rejected (unobserved corner) stay unused.
-    std::vector<int64_t> remap(n_vertices, -1);
+    std::vector<int> new_index(n_vertices, -1);
     for (const auto& t : triangles) {
-        for (int64_t v : t) remap[size_t(v)] = 0;
+        if (t.minCoeff() < 0) continue;
+        for (int m = 0; m < 3; ++m) new_index[size_t(t[m])] = 0;
     }
-    mesh.reserve(n_vertices, 3 * triangles.size() / 2, triangles.size());
-    std::vector<TriMesh::VertexHandle> handle(n_vertices);
     for (size_t i = 0; i < parts.size(); ++i) {
         for (size_t k = 0; k < parts[i].vertices.size(); ++k) {
-            const size_t idx = vertex_offset[i] + k;
-            if (remap[idx] < 0) continue;
+            int& idx = new_index[vertex_offset[i] + k];
+            if (idx < 0) continue;
             const Vertex& v = parts[i].vertices[k];
-            const auto vh = mesh.add_vertex(TriMesh::Point(v.position.x(), v.position.y(),
-                                                           v.position.z()));
-            mesh.set_normal(vh, TriMesh::Normal(v.normal.x(), v.normal.y(), v.normal.z()));
-            const Rgb8 c = to_rgb8(v.color);
-            mesh.set_color(vh, TriMesh::Color(c[0], c[1], c[2]));
-            handle[idx] = vh;
+            idx = int(out.positions.size());
+            out.positions.push_back(v.position);
+            out.normals.push_back(v.normal);
+            out.colors.push_back(to_rgb8(v.color));
         }
     }
+    out.triangles.reserve(triangles.size());
     for (const auto& t : triangles) {
-        const TriMesh::VertexHandle a = handle[size_t(t[0])], b = handle[size_t(t[1])],
-                                    c = handle[size_t(t[2])];
-        if (mesh.add_face(a, b, c).is_valid()) continue;
-        // Non-manifold configuration: keep the triangle on its own copies of the vertices.
-        std::array<TriMesh::VertexHandle, 3> copy;
-        const std::array<TriMesh::VertexHandle, 3> src{a, b, c};
-        for (int k = 0; k < 3; ++k) {
-            copy[size_t(k)] = mesh.add_vertex(mesh.point(src[size_t(k)]));
-            mesh.set_normal(copy[size_t(k)], mesh.normal(src[size_t(k)]));
-            mesh.set_color(copy[size_t(k)], mesh.color(src[size_t(k)]));
-        }
-        mesh.add_face(copy[0], copy[1], copy[2]);
+        if (t.minCoeff() < 0) continue;
+        out.triangles.emplace_back(new_index[size_t(t[0])], new_index[size_t(t[1])],
+                                   new_index[size_t(t[2])]);
+    }
+    return out;
+}
+
+TriMesh Volume::extract_mesh(float min_weight) const {
+    const MeshArrays arrays = extract_mesh_arrays(min_weight);
+    TriMesh mesh;
+    mesh.reserve(arrays.positions.size(), 3 * arrays.triangles.size() / 2, arrays.triangles.size());
+    for (size_t i = 0; i < arrays.positions.size(); ++i) {
+        const Eigen::Vector3f& p = arrays.positions[i];
+        const Eigen::Vector3f& n = arrays.normals[i];
+        const Rgb8& c = arrays.colors[i];
+        const auto vh = mesh.add_vertex(TriMesh::Point(p.x(), p.y(), p.z()));
+        mesh.set_normal(vh, TriMesh::Normal(n.x(), n.y(), n.z()));
+        mesh.set_color(vh, TriMesh::Color(c[0], c[1], c[2]));
+    }
+    for (const Eigen::Vector3i& t : arrays.triangles) {
+        const std::array<TriMesh::VertexHandle, 3> v{
+            TriMesh::VertexHandle(t[0]), TriMesh::VertexHandle(t[1]), TriMesh::VertexHandle(t[2])};
+        add_triangle_keep(mesh, v[0], v[1], v[2]);
     }
     return mesh;
 }

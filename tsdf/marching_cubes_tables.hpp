@@ -16,18 +16,18 @@ namespace vscan::tsdf::mc {
 
 /// Corner c of a cube sits at offset (c & 1, (c >> 1) & 1, (c >> 2) & 1) from its min corner.
 inline constexpr int kCornerOffset[8][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0},
-                                           {0, 0, 1}, {1, 0, 1}, {0, 1, 1}, {1, 1, 1}};
+                                            {0, 0, 1}, {1, 0, 1}, {0, 1, 1}, {1, 1, 1}};
 
 /// Edge e joins corners kEdgeCorners[e][0] (the lower one) and kEdgeCorners[e][1];
 /// edges 0-3 run along x, 4-7 along y, 8-11 along z.
 inline constexpr int kEdgeCorners[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3},
-                                           {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
+                                            {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
 [[nodiscard]] constexpr int edge_axis(int e) { return e / 4; }
 
 /// Face corners in counter-clockwise order seen from outside the cube:
 /// -x, +x, -y, +y, -z, +z.
 inline constexpr int kFaceCorners[6][4] = {{0, 4, 6, 2}, {1, 3, 7, 5}, {0, 1, 5, 4},
-                                          {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}};
+                                           {2, 6, 7, 3}, {0, 2, 3, 1}, {4, 5, 7, 6}};
 
 /// Most triangles any case produces (5, as in the classic table; checked when it is built).
 inline constexpr int kMaxTriangles = 5;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <climits>
 #include <cmath>
 #include <limits>
 #include <mutex>
@@ -63,18 +64,18 @@ typename GridT::Ptr make_grid(const std::string& name, float voxel_size,
 /// Leaf origins seen by the last few pixels: neighbouring pixels touch the same leaves, so this
 /// direct-mapped cache removes most duplicates before the global sort.
 class RecentLeaves {
-public:
+  public:
     RecentLeaves() { slots_.fill(openvdb::Coord::max()); }
     bool insert(const openvdb::Coord& c) {
-        const size_t h = (size_t(c.x()) * 73856093u ^ size_t(c.y()) * 19349663u ^
-                          size_t(c.z()) * 83492791u) &
-                         (kSlots - 1);
+        const size_t h =
+            (size_t(c.x()) * 73856093u ^ size_t(c.y()) * 19349663u ^ size_t(c.z()) * 83492791u) &
+            (kSlots - 1);
         if (slots_[h] == c) return false;
         slots_[h] = c;
         return true;
     }
 
-private:
+  private:
     static constexpr size_t kSlots = 256;
     std::array<openvdb::Coord, kSlots> slots_;
 };
@@ -83,9 +84,8 @@ private:
 /// (Amanatides & Woo 1987). Exact, so no leaf the truncation band touches is missed.
 template <class Visit>
 void leaf_dda(const Eigen::Vector3f& a, const Eigen::Vector3f& b, Visit&& visit) {
-    Eigen::Vector3i cell(int(std::floor(a.x())), int(std::floor(a.y())), int(std::floor(a.z())));
-    const Eigen::Vector3i last(int(std::floor(b.x())), int(std::floor(b.y())),
-                               int(std::floor(b.z())));
+    Eigen::Vector3i cell(ifloor(a.x()), ifloor(a.y()), ifloor(a.z()));
+    const Eigen::Vector3i last(ifloor(b.x()), ifloor(b.y()), ifloor(b.z()));
     const Eigen::Vector3f dir = b - a;
     Eigen::Vector3i step;
     Eigen::Vector3f t_max, t_delta;
@@ -118,34 +118,58 @@ bool depth_in_range(float d, const VolumeConfig& c) {
 /// Phase 1: origins of the leaves that the band [d - trunc, d + trunc] of each valid pixel's
 /// ray crosses, sorted and unique.
 std::vector<openvdb::Coord> touched_leaves(const DepthImage& depth, const Intrinsics& K,
-                                           const Eigen::Isometry3f& T_wc,
-                                           const VolumeConfig& cfg) {
+                                           const Eigen::Isometry3f& T_wc, const VolumeConfig& cfg) {
     const Eigen::Matrix3f R = T_wc.linear();
     const Eigen::Vector3f t = T_wc.translation();
     // World point -> continuous leaf-grid coordinate: voxel i covers [i - 0.5, i + 0.5) in index
     // units, and leaf l holds voxels 8l .. 8l + 7.
     const float to_leaf = 1.0f / (cfg.voxel_size * kLeafDim);
     const float half_voxel = 0.5f / kLeafDim;
+    const Eigen::Vector3f base = t * to_leaf + Eigen::Vector3f::Constant(half_voxel);
+    const Eigen::Vector3f ray_du = R.col(0) * float(to_leaf / K.fx);  // ray change per pixel
     tbb::enumerable_thread_specific<std::vector<openvdb::Coord>> found;
     tbb::parallel_for(tbb::blocked_range<int>(0, depth.height, 8), [&](const auto& rows) {
         auto& out = found.local();
         RecentLeaves recent;
+        auto visit = [&](const Eigen::Vector3i& c) {
+            const openvdb::Coord origin(c.x() * kLeafDim, c.y() * kLeafDim, c.z() * kLeafDim);
+            if (recent.insert(origin)) out.push_back(origin);
+        };
         for (int v = rows.begin(); v != rows.end(); ++v) {
             const float* drow = depth.row(v);
-            const float y = float((v - K.cy) / K.fy);
+            // Ray (leaf units per metre of depth) of pixel u: ray0 + u * ray_du.
+            const Eigen::Vector3f ray0 =
+                R * Eigen::Vector3f(float(-K.cx / K.fx), float((v - K.cy) / K.fy), 1.0f) * to_leaf;
+            Eigen::Vector3i last_a(INT_MIN, 0, 0), last_b(INT_MIN, 0, 0);
             for (int u = 0; u < depth.width; ++u) {
                 const float d = drow[u];
                 if (!depth_in_range(d, cfg)) continue;
-                const Eigen::Vector3f ray(float((u - K.cx) / K.fx), y, 1.0f);
-                const Eigen::Vector3f a =
-                    (R * (ray * std::max(d - cfg.truncation, 0.0f)) + t) * to_leaf;
-                const Eigen::Vector3f b = (R * (ray * (d + cfg.truncation)) + t) * to_leaf;
-                leaf_dda(a + Eigen::Vector3f::Constant(half_voxel),
-                         b + Eigen::Vector3f::Constant(half_voxel), [&](const Eigen::Vector3i& c) {
-                             const openvdb::Coord origin(c.x() * kLeafDim, c.y() * kLeafDim,
-                                                         c.z() * kLeafDim);
-                             if (recent.insert(origin)) out.push_back(origin);
-                         });
+                const Eigen::Vector3f ray = ray0 + float(u) * ray_du;
+                const Eigen::Vector3f a = base + ray * std::max(d - cfg.truncation, 0.0f);
+                const Eigen::Vector3f b = base + ray * (d + cfg.truncation);
+                const Eigen::Vector3i ca(ifloor(a.x()), ifloor(a.y()), ifloor(a.z()));
+                const Eigen::Vector3i cb(ifloor(b.x()), ifloor(b.y()), ifloor(b.z()));
+                const int axes =
+                    int(ca.x() != cb.x()) + int(ca.y() != cb.y()) + int(ca.z() != cb.z());
+                if (axes <= 1) {
+                    // End cells differ along one axis at most: every segment between them
+                    // crosses exactly the cells in between, as the last pixel's did if its
+                    // end cells were the same.
+                    if (ca == last_a && cb == last_b) continue;
+                    last_a = ca;
+                    last_b = cb;
+                    int k = 0;
+                    while (k < 2 && ca[k] == cb[k]) ++k;
+                    const int step = cb[k] >= ca[k] ? 1 : -1;
+                    Eigen::Vector3i c = ca;
+                    for (;; c[k] += step) {
+                        visit(c);
+                        if (c[k] == cb[k]) break;
+                    }
+                } else {
+                    last_a.x() = INT_MIN;
+                    leaf_dda(a, b, visit);
+                }
             }
         }
     });
@@ -164,17 +188,17 @@ std::vector<openvdb::Coord> touched_leaves(const DepthImage& depth, const Intrin
 /// Bilinear depth removes the staircase that nearest-pixel lookup leaves in the distance field on
 /// slanted surfaces (single view of a sphere: normal error 0.9 -> 0.1 degrees median); the jump
 /// test keeps depth edges from being blended into phantom surfaces.
-float interpolate_depth(const DepthImage& depth, float fu, float fv, int u, int v,
-                        float max_jump) {
-    const int u0 = std::clamp(int(std::floor(fu)), 0, depth.width - 2);
-    const int v0 = std::clamp(int(std::floor(fv)), 0, depth.height - 2);
+float interpolate_depth(const DepthImage& depth, float fu, float fv, int u, int v, float max_jump) {
+    const int u0 = std::clamp(ifloor(fu), 0, depth.width - 2);
+    const int v0 = std::clamp(ifloor(fv), 0, depth.height - 2);
     const float* r0 = depth.row(v0) + u0;
     const float* r1 = depth.row(v0 + 1) + u0;
     const float d00 = r0[0], d10 = r0[1], d01 = r1[0], d11 = r1[1];
     const float lo = std::min(std::min(d00, d10), std::min(d01, d11));
     const float hi = std::max(std::max(d00, d10), std::max(d01, d11));
     if (!(lo > 0) || !(hi - lo <= max_jump)) return depth(u, v);  // also catches NaN
-    const float a = std::clamp(fu - float(u0), 0.0f, 1.0f), b = std::clamp(fv - float(v0), 0.0f, 1.0f);
+    const float a = std::clamp(fu - float(u0), 0.0f, 1.0f),
+                b = std::clamp(fv - float(v0), 0.0f, 1.0f);
     return (d00 + (d10 - d00) * a) * (1.0f - b) + (d01 + (d11 - d01) * a) * b;
 }
 
@@ -195,11 +219,12 @@ void update_leaf(const LeafTriple& leaf, const DepthImage& depth, const ColorIma
                  const VolumeConfig& cfg) {
     const openvdb::Coord o = leaf.tsdf->origin();
     const float vs = cfg.voxel_size, trunc = cfg.truncation;
-    const Eigen::Vector3f p0 = R_cw * (Eigen::Vector3f(float(o.x()), float(o.y()), float(o.z())) * vs) + t_cw;
+    const Eigen::Vector3f p0 =
+        R_cw * (Eigen::Vector3f(float(o.x()), float(o.y()), float(o.z())) * vs) + t_cw;
     const Eigen::Vector3f ax = R_cw.col(0) * vs, ay = R_cw.col(1) * vs, az = R_cw.col(2) * vs;
     const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
     const float u_max = float(depth.width) - 0.5f, v_max = float(depth.height) - 0.5f;
-    const bool with_color = !color.empty() && leaf.color;
+    const bool with_color = !color.empty();
     // Weight falloff behind the surface (Bylow et al., RSS 2013, linear weight): 1 up to one voxel
     // behind, then linear to 0 at -trunc. Projective distances behind a convex surface seen at
     // a slant are too long, and only the inside voxels get them: down-weighting them removes
@@ -210,34 +235,53 @@ void update_leaf(const LeafTriple& leaf, const DepthImage& depth, const ColorIma
     float* tv = leaf.tsdf->buffer().data();
     float* wv = leaf.weight->buffer().data();
     openvdb::Vec3f* cv = with_color ? leaf.color->buffer().data() : nullptr;
+    auto& tmask = leaf.tsdf->getValueMask();
+    auto& wmask = leaf.weight->getValueMask();
+    auto& cmask = leaf.color->getValueMask();
     for (int x = 0; x < kLeafDim; ++x) {
         for (int y = 0; y < kLeafDim; ++y) {
-            Eigen::Vector3f p = p0 + ax * float(x) + ay * float(y);
+            const Eigen::Vector3f p_row = p0 + ax * float(x) + ay * float(y);
             const int base = (x << 6) | (y << 3);
-            for (int z = 0; z < kLeafDim; ++z, p += az) {
-                if (p.z() <= 0) continue;
-                const float inv_z = 1.0f / p.z();
-                const float fu = fx * p.x() * inv_z + cx, fv = fy * p.y() * inv_z + cy;
-                if (!(fu >= -0.5f && fu < u_max && fv >= -0.5f && fv < v_max)) continue;
+            // Project the row's 8 voxel centres first: plain arithmetic the compiler can
+            // vectorise, separate from the gathers and branches of the update.
+            float pz[kLeafDim], pu[kLeafDim], pv[kLeafDim];
+            for (int z = 0; z < kLeafDim; ++z) {
+                const float px = p_row.x() + az.x() * float(z), py = p_row.y() + az.y() * float(z);
+                pz[z] = p_row.z() + az.z() * float(z);
+                const float inv_z = 1.0f / pz[z];
+                pu[z] = fx * px * inv_z + cx;
+                pv[z] = fy * py * inv_z + cy;
+            }
+            for (int z = 0; z < kLeafDim; ++z) {
+                const float fu = pu[z], fv = pv[z];
+                if (!(pz[z] > 0 && fu >= -0.5f && fu < u_max && fv >= -0.5f && fv < v_max))
+                    continue;
+                const Eigen::Vector3f p(0.0f, 0.0f, pz[z]);
                 const int u = int(fu + 0.5f), v = int(fv + 0.5f);
-                const float d = interpolate_depth(depth, fu, fv, u, v, max_jump);
-                if (!depth_in_range(d, cfg)) continue;
-                const float sdf = d - p.z();
-                if (sdf < -trunc) continue;  // occluded: far behind the measured surface
+                const float d_nearest = depth(u, v);
+                if (!depth_in_range(d_nearest, cfg)) continue;
+                // Bilinear depth differs from the nearest pixel's by at most max_jump: only
+                // inside the band does it change the update.
+                float sdf = d_nearest - p.z();
+                if (sdf < -trunc - max_jump) continue;  // occluded: far behind the surface
+                if (sdf <= trunc + max_jump) {
+                    sdf = interpolate_depth(depth, fu, fv, u, v, max_jump) - p.z();
+                    if (sdf < -trunc) continue;
+                }
                 const float obs = std::min(sdf, trunc);
                 const int n = base | z;
                 const float wm = sdf >= -eps ? 1.0f : 1.0f - (-eps - sdf) * falloff;
                 if (!(wm > 0)) continue;
-                const float w = wv[n], w_new = w + wm;
-                tv[n] = (tv[n] * w + obs * wm) / w_new;
+                const float w = wv[n], w_new = w + wm, inv = 1.0f / w_new;
+                tv[n] = (tv[n] * w + obs * wm) * inv;
                 if (cv) {
                     const Rgb8& c = color(u, v);
-                    cv[n] = (cv[n] * w + openvdb::Vec3f(c[0], c[1], c[2]) * wm) / w_new;
+                    cv[n] = (cv[n] * w + openvdb::Vec3f(c[0], c[1], c[2]) * wm) * inv;
                 }
                 wv[n] = std::min(w_new, cfg.max_weight);
-                leaf.tsdf->setValueOn(openvdb::Index(n));
-                leaf.weight->setValueOn(openvdb::Index(n));
-                if (leaf.color) leaf.color->setValueOn(openvdb::Index(n));
+                tmask.setOn(openvdb::Index(n));
+                wmask.setOn(openvdb::Index(n));
+                cmask.setOn(openvdb::Index(n));
             }
         }
     }
@@ -265,11 +309,10 @@ IntegrateStats Volume::integrate(const DepthImage& depth, const ColorImage& colo
     if (!K.is_valid()) throw std::invalid_argument("tsdf::Volume::integrate: invalid intrinsics");
     if (!color_image.empty() &&
         (color_image.width != depth.width || color_image.height != depth.height)) {
-        throw std::invalid_argument("tsdf::Volume::integrate: colour image is " +
-                                    std::to_string(color_image.width) + "x" +
-                                    std::to_string(color_image.height) + ", depth is " +
-                                    std::to_string(depth.width) + "x" +
-                                    std::to_string(depth.height));
+        throw std::invalid_argument(
+            "tsdf::Volume::integrate: colour image is " + std::to_string(color_image.width) + "x" +
+            std::to_string(color_image.height) + ", depth is " + std::to_string(depth.width) + "x" +
+            std::to_string(depth.height));
     }
     const Eigen::Isometry3f T_wc = T_world_camera.cast<float>();
     const std::vector<openvdb::Coord> origins = touched_leaves(depth, K, T_wc, config_);
@@ -297,8 +340,8 @@ IntegrateStats Volume::integrate(const DepthImage& depth, const ColorImage& colo
         }
     });
 
-    // A new leaf that no voxel centre of which got a measurement (band clipped a corner at the
-    // image border or a depth edge) holds nothing: give it back so that empty leaves never
+    // A new leaf in which no voxel got a measurement (the band clipped a corner of it at the
+    // image border or a depth edge) holds nothing: give it back, so that empty leaves never
     // slow the raycaster down.
     IntegrateStats stats;
     stats.leaves_touched = leaves.size();
@@ -369,6 +412,14 @@ Volume Volume::load(const std::string& path) {
     } catch (const std::exception& e) {
         throw std::runtime_error("tsdf::Volume::load: cannot read '" + path + "': " + e.what());
     }
+}
+
+Volume Volume::clone() const {
+    Volume copy(config_);
+    copy.tsdf = tsdf->deepCopy();
+    copy.weight = weight->deepCopy();
+    copy.color = color->deepCopy();
+    return copy;
 }
 
 size_t Volume::leaf_count() const { return tsdf->tree().leafCount(); }

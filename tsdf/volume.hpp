@@ -1,9 +1,10 @@
 #pragma once
 /// @brief Sparse TSDF on OpenVDB: distance, weight and colour grids sharing one topology.
 #include <string>
+#include <vector>
 
-#include <Eigen/Geometry>
 #include <openvdb/openvdb.h>
+#include <Eigen/Geometry>
 
 #include "io/camera.hpp"
 #include "io/image.hpp"
@@ -25,40 +26,71 @@ struct VolumeConfig {
     bool weight_falloff = false;
 };
 
+/// Indexed triangle mesh as plain arrays: marching cubes' output before it becomes a TriMesh.
+struct MeshArrays {
+    std::vector<Eigen::Vector3f> positions;  ///< world frame, metres
+    std::vector<Eigen::Vector3f> normals;    ///< unit TSDF gradient, towards positive distance
+    std::vector<Rgb8> colors;
+    std::vector<Eigen::Vector3i> triangles;  ///< counter-clockwise seen from outside
+};
+
 struct IntegrateStats {
     size_t leaves_touched = 0;  ///< 8^3 leaves updated by this frame
     size_t leaves_new = 0;      ///< of which newly allocated
 };
 
+/// A TSDF volume (KinectFusion on OpenVDB, vdbfusion-style). Copies share the grids (they are
+/// shared pointers); clone() makes an independent one. integrate() must not run concurrently
+/// with anything else on the same volume; the const members may run concurrently.
 class Volume {
-public:
+  public:
+    /// Throws std::invalid_argument on a bad config (voxel_size <= 0, truncation < voxel_size,
+    /// max_weight < 1, depth range empty).
     explicit Volume(const VolumeConfig& config = {});
 
     /// Projective integration of one depth (+ optional colour, same size or empty) frame.
-    /// Allocates every 8^3 leaf the truncation band touches, then updates leaves in parallel.
-    IntegrateStats integrate(const DepthImage& depth, const ColorImage& color,
-                             const Intrinsics& K, const Eigen::Isometry3d& T_world_camera);
+    /// Allocates every 8^3 leaf the truncation band touches, then updates leaves in parallel:
+    /// each voxel centre is projected into the image, sdf = depth - z (bilinear depth where the
+    /// 4 pixels agree, else the nearest), skipped below -truncation (occluded), clamped to
+    /// +truncation in front; running weighted average capped at max_weight. Voxels get active
+    /// (observed) with their first update; colour comes from the nearest pixel.
+    /// Depth outside [min_depth, max_depth], 0 or NaN is ignored.
+    IntegrateStats integrate(const DepthImage& depth, const ColorImage& color, const Intrinsics& K,
+                             const Eigen::Isometry3d& T_world_camera);
 
-    /// Marching cubes over active leaves; vertices with interpolated weight < min_weight dropped.
+    /// Marching cubes over active leaves, parallel over leaves, vertices shared between cubes.
+    /// A cube is meshed only when all 8 corners are observed with weight >= min_weight; faces
+    /// point towards positive distance (the observed, free side). A face that would make the
+    /// TriMesh non-manifold is kept on its own copies of its 3 vertices.
     [[nodiscard]] TriMesh extract_mesh(float min_weight = 1.0f) const;
+    /// The same mesh as plain arrays (about twice as fast: no OpenMesh connectivity).
+    [[nodiscard]] MeshArrays extract_mesh_arrays(float min_weight = 1.0f) const;
 
     /// Trilinear TSDF sample at a world point; false where any corner is unobserved.
     bool sample(const Eigen::Vector3f& p_world, float& sdf) const;
 
-    void save(const std::string& path) const;  ///< .vdb with grids "tsdf", "weight", "color"
+    /// .vdb with grids "tsdf", "weight", "color" and the config as file metadata;
+    /// throws std::runtime_error naming the file on failure.
+    void save(const std::string& path) const;
+    /// Reads a file written by save(), config included; throws std::runtime_error naming it.
     static Volume load(const std::string& path);
 
+    /// A deep copy: same config, copies of the grids.
+    [[nodiscard]] Volume clone() const;
+
     [[nodiscard]] const VolumeConfig& config() const { return config_; }
-    [[nodiscard]] size_t leaf_count() const;
-    [[nodiscard]] size_t memory_bytes() const;
+    [[nodiscard]] size_t leaf_count() const;    ///< allocated 8^3 leaves of the tsdf grid
+    [[nodiscard]] size_t memory_bytes() const;  ///< memory of the three grids
 
     // Public data, as vdbfusion does: the raycaster reads the grids directly.
     // Index space: voxel (i,j,k) has its centre at world (i,j,k) * voxel_size.
-    openvdb::FloatGrid::Ptr tsdf;    ///< signed distance in metres, clamped to [-trunc, trunc]
-    openvdb::FloatGrid::Ptr weight;  ///< accumulated weight (0 = unobserved)
-    openvdb::Vec3fGrid::Ptr color;   ///< RGB in [0, 255]
+    // A voxel is active exactly when observed (weight > 0), in all three grids.
+    openvdb::FloatGrid::Ptr tsdf;    ///< signed distance in metres, clamped to [-trunc, trunc];
+                                     ///< background +trunc
+    openvdb::FloatGrid::Ptr weight;  ///< accumulated weight (0 = unobserved), background 0
+    openvdb::Vec3fGrid::Ptr color;   ///< RGB in [0, 255], weighted like the distance
 
-private:
+  private:
     VolumeConfig config_;
 };
 
