@@ -4,6 +4,7 @@
 #include <array>
 #include <cctype>
 #include <charconv>
+#include <cmath>
 #include <stdexcept>
 
 namespace vscan {
@@ -106,15 +107,16 @@ std::optional<std::string> detect_camera_preset(std::string_view directory) {
 Intrinsics parse_intrinsics(std::string_view text, int width, int height) {
     std::string quoted;  // built by append: GCC 12 warns (-Wrestrict) on "'" + std::string(...)
     quoted.append("'").append(text).append("'");
-    double values[4];
+    double values[6];
     int count = 0;
     std::string_view rest = text;
     while (true) {
         const size_t comma = rest.find(',');
         const std::string_view field = trim(rest.substr(0, comma));
-        if (count == 4) {
+        if (count == 6) {
             throw std::invalid_argument("intrinsics " + quoted +
-                                        ": expected 4 comma-separated values fx,fy,cx,cy");
+                                        ": expected 4 comma-separated values fx,fy,cx,cy "
+                                        "(or 6: fx,fy,cx,cy,width,height)");
         }
         std::string_view number = field;
         if (!number.empty() && number.front() == '+') number.remove_prefix(1);
@@ -132,18 +134,31 @@ Intrinsics parse_intrinsics(std::string_view text, int width, int height) {
         if (comma == std::string_view::npos) break;
         rest = rest.substr(comma + 1);
     }
-    if (count != 4) {
+    if (count != 4 && count != 6) {
         throw std::invalid_argument("intrinsics " + quoted +
-                                    ": expected 4 values fx,fy,cx,cy, got " +
+                                    ": expected 4 values fx,fy,cx,cy (or 6: "
+                                    "fx,fy,cx,cy,width,height), got " +
                                     std::to_string(count));
     }
     if (values[0] <= 0 || values[1] <= 0) {
         throw std::invalid_argument("intrinsics " + quoted + ": focal lengths must be positive");
     }
-    if (width <= 0 || height <= 0) {
+    if (count == 6) {
+        // Checked as doubles first: a huge value must not overflow the int conversion (UB).
+        for (int i = 4; i < 6; ++i) {
+            if (values[i] != std::floor(values[i]) || values[i] < 1 || values[i] > kMaxImageSide) {
+                throw std::invalid_argument(
+                    "intrinsics " + quoted + ": image size '" + std::to_string(values[i]) +
+                    "' is not a whole number in 1.." + std::to_string(kMaxImageSide));
+            }
+        }
+        width = int(values[4]);
+        height = int(values[5]);
+    }
+    if (width <= 0 || height <= 0 || width > kMaxImageSide || height > kMaxImageSide) {
         throw std::invalid_argument("intrinsics " + quoted + ": image size " +
                                     std::to_string(width) + "x" + std::to_string(height) +
-                                    " is not positive");
+                                    " is not in 1.." + std::to_string(kMaxImageSide));
     }
     Intrinsics k;
     k.fx = values[0];

@@ -49,7 +49,11 @@ std::optional<Intrinsics> camera_preset(std::string_view name);
 std::string camera_preset_names();
 /// Preset guessed from a TUM directory name (`rgbd_dataset_freiburg1_*` → tum-fr1), if any.
 std::optional<std::string> detect_camera_preset(std::string_view directory);
-/// Parses "fx,fy,cx,cy"; throws std::invalid_argument naming the value on bad input.
+/// Largest image side the readers accept (a sanity bound against absurd declared sizes).
+inline constexpr int kMaxImageSide = 16384;
+/// Parses "fx,fy,cx,cy" (image size `width` x `height`) or "fx,fy,cx,cy,width,height";
+/// throws std::invalid_argument naming the value on bad input (non-numbers, NaN / inf,
+/// non-positive focal lengths, a size that is not a whole number in 1..kMaxImageSide).
 Intrinsics parse_intrinsics(std::string_view text, int width = 640, int height = 480);
 
 }  // namespace vscan

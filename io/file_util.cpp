@@ -36,7 +36,7 @@ std::atomic<bool> g_used[kSlots];
 
 /// Registers `path` while it is being written; unregisters on destruction.
 class PendingTemp {
-public:
+  public:
     explicit PendingTemp(const std::string& path) {
         if (path.size() >= kPathMax) return;
         for (int i = 0; i < kSlots; ++i) {
@@ -54,7 +54,7 @@ public:
     PendingTemp(const PendingTemp&) = delete;
     PendingTemp& operator=(const PendingTemp&) = delete;
 
-private:
+  private:
     int slot_ = -1;
 };
 

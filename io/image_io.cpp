@@ -1,7 +1,9 @@
 #include "io/image_io.hpp"
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <stdexcept>
 #include <vector>
 
@@ -9,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "io/camera.hpp"
 #include "io/file_util.hpp"
 
 namespace vscan {
@@ -17,11 +20,43 @@ static_assert(sizeof(Rgb8) == 3, "ColorImage pixels must be packed RGB to wrap t
 
 namespace {
 
-/// imread returns an empty Mat both for a missing and for a corrupt file; say which.
+/// 8192 x 8192: far above any depth sensor, far below what a lying header can make OpenCV
+/// allocate (2^30 pixels).
+constexpr size_t kMaxPixels = size_t(1) << 26;
+
+uint32_t big_endian_u32(const unsigned char* p) {
+    return uint32_t(p[0]) << 24 | uint32_t(p[1]) << 16 | uint32_t(p[2]) << 8 | uint32_t(p[3]);
+}
+
+/// imread returns an empty Mat both for a missing and for a corrupt file; say which. The
+/// declared size is checked before decoding: OpenCV would allocate up to 2^30 pixels for a
+/// header that lies, long before it finds the data missing.
 cv::Mat read_image(const std::string& path, int flags, const char* what) {
     std::error_code ec;
     if (!std::filesystem::exists(path, ec)) {
         throw std::runtime_error(std::string(what) + " image '" + path + "' does not exist");
+    }
+    if (std::filesystem::is_directory(path, ec)) {
+        throw std::runtime_error(std::string(what) + " image '" + path + "' is a directory");
+    }
+    // A FIFO or device (a list naming /dev/stdin) would block or never end.
+    if (!std::filesystem::is_regular_file(path, ec)) {
+        throw std::runtime_error(std::string(what) + " image '" + path +
+                                 "' is not a regular file");
+    }
+    if (std::filesystem::file_size(path, ec) == 0 && !ec) {
+        throw std::runtime_error(std::string(what) + " image '" + path + "' is empty (0 bytes)");
+    }
+    if (const auto size = read_png_size(path)) {
+        if (size->width <= 0 || size->height <= 0 || size->width > kMaxImageSide ||
+            size->height > kMaxImageSide ||
+            size_t(size->width) * size_t(size->height) > kMaxPixels) {
+            throw std::runtime_error(
+                std::string(what) + " image '" + path + "' declares " +
+                std::to_string(size->width) + "x" + std::to_string(size->height) +
+                " pixels (each side must be in 1.." + std::to_string(kMaxImageSide) + ", at most " +
+                std::to_string(kMaxPixels) + " pixels); not decoding it");
+        }
     }
     cv::Mat image = cv::imread(path, flags);
     if (image.empty()) {
@@ -54,6 +89,25 @@ void write_png(const std::string& path, const cv::Mat& image) {
 }
 
 }  // namespace
+
+std::optional<ImageSize> read_png_size(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw std::runtime_error("cannot open image '" + path + "'");
+    // PNG: 8-byte signature, then the IHDR chunk (length 13, "IHDR", width, height: big endian).
+    unsigned char header[24] = {};
+    in.read(reinterpret_cast<char*>(header), sizeof header);
+    static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+    if (in.gcount() < 8 || std::memcmp(header, kSignature, 8) != 0) return std::nullopt;
+    if (in.gcount() < std::streamsize(sizeof header) || std::memcmp(header + 12, "IHDR", 4) != 0) {
+        throw std::runtime_error("PNG image '" + path + "' has no IHDR header (truncated?)");
+    }
+    const uint32_t w = big_endian_u32(header + 16), h = big_endian_u32(header + 20);
+    // The PNG spec caps each side at 2^31 - 1; anything above is corrupt, report it as 0.
+    ImageSize size;
+    size.width = w > 0x7fffffffu ? 0 : int(w);
+    size.height = h > 0x7fffffffu ? 0 : int(h);
+    return size;
+}
 
 Image<uint16_t> read_png16(const std::string& path) {
     const cv::Mat raw = read_depth_mat(path);

@@ -1,14 +1,24 @@
 #pragma once
 /// @brief PNG / JPEG decode and encode for the shared Image types (OpenCV stays inside io/).
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "io/image.hpp"
 
 namespace vscan {
 
+struct ImageSize {
+    int width = 0, height = 0;
+};
+/// The size a PNG declares in its IHDR header, read without decoding; std::nullopt when the
+/// file is not a PNG (no PNG signature). Throws std::runtime_error naming the file when it
+/// cannot be opened or the header is cut short. A side above 2^31 - 1 is reported as 0.
+[[nodiscard]] std::optional<ImageSize> read_png_size(const std::string& path);
+
 /// Raw 16-bit single-channel image (TUM / 7-Scenes depth PNG), unscaled. Throws
-/// std::runtime_error naming the file when it is missing, corrupt or of another pixel type.
+/// std::runtime_error naming the file when it is missing, empty, corrupt, of another pixel type
+/// or declares a side over kMaxImageSide (io/camera.hpp; checked before decoding).
 [[nodiscard]] Image<uint16_t> read_png16(const std::string& path);
 /// Writes a 16-bit single-channel PNG atomically.
 void write_png16(const std::string& path, const Image<uint16_t>& image);

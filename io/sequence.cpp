@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <deque>
 #include <filesystem>
+#include <limits>
+#include <map>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -21,10 +23,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct StampedFile {
-    double timestamp = 0;
-    std::string path;
-};
+std::string stamp_name(double timestamp) {
+    char buffer[64];
+    std::snprintf(buffer, sizeof buffer, "%.6f", timestamp);
+    return buffer;
+}
+
+bool looks_like_depth(std::string_view path) {
+    return path.find("depth") != std::string_view::npos;
+}
 
 double parse_stamp(const std::string& file, size_t line, std::string_view token) {
     const auto value = io_detail::parse_double(token);
@@ -35,34 +42,14 @@ double parse_stamp(const std::string& file, size_t line, std::string_view token)
     return *value;
 }
 
-/// TUM `rgb.txt` / `depth.txt`: `timestamp filename` per line.
-std::vector<StampedFile> read_file_list(const std::string& file) {
-    std::ifstream in = io_detail::open_for_reading(file, "file list");
-    std::vector<StampedFile> list;
-    std::string line;
-    for (size_t number = 1; std::getline(in, line); ++number) {
-        const auto tokens = io_detail::split_whitespace(line);
-        if (io_detail::is_comment_or_blank(tokens)) continue;
-        if (tokens.size() != 2) {
-            throw io_detail::parse_error(
-                file, number,
-                "expected 'timestamp filename', got " + std::to_string(tokens.size()) + " fields");
-        }
-        list.push_back({parse_stamp(file, number, tokens[0]), std::string(tokens[1])});
-    }
-    return list;
-}
+/// An association line with where it came from, for the warnings about the list as a whole.
+struct NumberedEntry {
+    FrameEntry entry;
+    size_t line = 0;
+};
 
-bool looks_like_depth(std::string_view path) {
-    return path.find("depth") != std::string_view::npos;
-}
-
-/// `associations.txt`: `t_rgb rgb_file t_depth depth_file`. associate.py writes whichever list
-/// came first on its command line first, so a file written as `depth rgb` is recognised by
-/// its paths and swapped rather than silently misread.
-std::vector<FrameEntry> read_associations(const std::string& file) {
-    std::ifstream in = io_detail::open_for_reading(file, "association list");
-    std::vector<FrameEntry> entries;
+std::vector<NumberedEntry> parse_numbered_associations(std::istream& in, const std::string& file) {
+    std::vector<NumberedEntry> entries;
     std::string line;
     for (size_t number = 1; std::getline(in, line); ++number) {
         const auto tokens = io_detail::split_whitespace(line);
@@ -81,9 +68,64 @@ std::vector<FrameEntry> read_associations(const std::string& file) {
             std::swap(e.rgb_path, e.depth_path);
             std::swap(e.rgb_timestamp, e.depth_timestamp);
         }
-        entries.push_back(std::move(e));
+        entries.push_back({std::move(e), number});
     }
+    if (in.bad()) throw std::runtime_error("error while reading '" + file + "'");
     return entries;
+}
+
+/// Collects the warnings of one list, printing at most a few of each kind in full so a
+/// shuffled 10000-line file does not bury the rest.
+class ListWarnings {
+  public:
+    explicit ListWarnings(std::vector<std::string>& out) : out_(out) {}
+    void add(const std::string& kind, const std::string& message) {
+        if (++count_[kind] <= kShown) out_.push_back(message);
+    }
+    void finish(const std::string& file) {
+        for (const auto& [kind, n] : count_) {
+            if (n > kShown) {
+                out_.push_back(file + ": " + std::to_string(n - kShown) + " more " + kind);
+            }
+        }
+    }
+
+  private:
+    static constexpr size_t kShown = 5;
+    std::vector<std::string>& out_;
+    std::map<std::string, size_t> count_;
+};
+
+/// A second line with the same timestamp as an earlier one is dropped (the earlier wins):
+/// two frames at one instant would be fused twice or matched to the wrong partner.
+template <class T, class Stamp, class Line>
+void drop_duplicate_stamps(std::vector<T>& list, const std::string& file, Stamp stamp, Line line,
+                           const char* order_note, std::vector<std::string>& warnings) {
+    ListWarnings w(warnings);
+    std::map<double, size_t> first_line;
+    std::vector<T> kept;
+    kept.reserve(list.size());
+    double previous = -std::numeric_limits<double>::infinity();
+    for (T& item : list) {
+        const auto [it, fresh] = first_line.emplace(stamp(item), line(item));
+        if (!fresh) {
+            w.add("duplicate lines ignored", file + ":" + std::to_string(line(item)) +
+                                                 ": timestamp " + stamp_name(stamp(item)) +
+                                                 " repeats line " + std::to_string(it->second) +
+                                                 "; this line is ignored");
+            continue;
+        }
+        if (stamp(item) < previous) {
+            w.add("lines out of time order", file + ":" + std::to_string(line(item)) +
+                                                 ": timestamp " + stamp_name(stamp(item)) +
+                                                 " is earlier than the line before (" +
+                                                 stamp_name(previous) + "; " + order_note + ")");
+        }
+        previous = stamp(item);
+        kept.push_back(std::move(item));
+    }
+    w.finish(file);
+    list = std::move(kept);
 }
 
 std::string resolve(const std::string& directory, const std::string& path) {
@@ -93,18 +135,27 @@ std::string resolve(const std::string& directory, const std::string& path) {
 
 std::string size_text(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-template <class T>
-void check_size(const Image<T>& image, const Intrinsics& k, const std::string& path) {
-    if (image.width != k.width || image.height != k.height) {
-        throw std::runtime_error("image '" + path + "' is " + size_text(image.width, image.height) +
+void check_size(int width, int height, const Intrinsics& k, const std::string& path,
+                const char* verb) {
+    if (width != k.width || height != k.height) {
+        throw std::runtime_error("image '" + path + "' " + verb + " " + size_text(width, height) +
                                  " but the camera is " + size_text(k.width, k.height));
     }
 }
 
-std::string stamp_name(double timestamp) {
-    char buffer[64];
-    std::snprintf(buffer, sizeof buffer, "%.6f", timestamp);
-    return buffer;
+template <class T>
+void check_size(const Image<T>& image, const Intrinsics& k, const std::string& path) {
+    check_size(image.width, image.height, k, path, "is");
+}
+
+/// A PNG's header is checked against the camera before decoding, so a file that declares an
+/// absurd size costs a 24-byte read instead of a giant allocation.
+void check_declared_size(const Intrinsics& k, const std::string& path) {
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec)) return;  // the decoder says what is wrong
+    if (const auto size = read_png_size(path)) {
+        check_size(size->width, size->height, k, path, "declares");
+    }
 }
 
 std::string file_list_text(const char* title,
@@ -115,6 +166,31 @@ std::string file_list_text(const char* title,
 }
 
 }  // namespace
+
+std::vector<StampedFile> parse_file_list(std::istream& in, const std::string& name) {
+    std::vector<StampedFile> list;
+    std::string line;
+    for (size_t number = 1; std::getline(in, line); ++number) {
+        const auto tokens = io_detail::split_whitespace(line);
+        if (io_detail::is_comment_or_blank(tokens)) continue;
+        if (tokens.size() != 2) {
+            throw io_detail::parse_error(
+                name, number,
+                "expected 'timestamp filename', got " + std::to_string(tokens.size()) + " fields");
+        }
+        list.push_back({parse_stamp(name, number, tokens[0]), std::string(tokens[1]), number});
+    }
+    if (in.bad()) throw std::runtime_error("error while reading '" + name + "'");
+    return list;
+}
+
+std::vector<FrameEntry> parse_associations(std::istream& in, const std::string& name) {
+    std::vector<FrameEntry> entries;
+    for (NumberedEntry& e : parse_numbered_associations(in, name)) {
+        entries.push_back(std::move(e.entry));
+    }
+    return entries;
+}
 
 // ---------------------------------------------------------------------------------------------
 // TumSequence
@@ -159,7 +235,13 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
     const fs::path dir(directory_);
     const std::string associations = (dir / "associations.txt").string();
     if (fs::exists(associations, ec)) {
-        entries_ = read_associations(associations);
+        std::ifstream in = io_detail::open_for_reading(associations, "association list");
+        auto numbered = parse_numbered_associations(in, associations);
+        drop_duplicate_stamps(
+            numbered, associations, [](const NumberedEntry& e) { return e.entry.depth_timestamp; },
+            [](const NumberedEntry& e) { return e.line; }, "frames are used in file order",
+            warnings_);
+        for (NumberedEntry& e : numbered) entries_.push_back(std::move(e.entry));
     } else {
         const std::string depth_list = (dir / "depth.txt").string();
         const std::string rgb_list = (dir / "rgb.txt").string();
@@ -171,8 +253,17 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
             throw std::runtime_error("sequence directory '" + directory_ +
                                      "' has depth.txt but no rgb.txt");
         }
-        const auto depth = read_file_list(depth_list);
-        const auto rgb = read_file_list(rgb_list);
+        auto read_list = [&](const std::string& file, const char* what) {
+            std::ifstream in = io_detail::open_for_reading(file, what);
+            auto list = parse_file_list(in, file);
+            drop_duplicate_stamps(
+                list, file, [](const StampedFile& f) { return f.timestamp; },
+                [](const StampedFile& f) { return f.line; }, "the list is sorted on reading",
+                warnings_);
+            return list;
+        };
+        const auto depth = read_list(depth_list, "depth list");
+        const auto rgb = read_list(rgb_list, "colour list");
         if (rgb.empty()) {
             // A depth-only recording (the synthetic writer without colour): no association.
             for (const StampedFile& d : depth) {
@@ -197,6 +288,16 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
                 e.depth_timestamp = depth[j].timestamp;
                 e.depth_path = depth[j].path;
                 entries_.push_back(std::move(e));
+            }
+            if (entries_.empty() && !depth.empty()) {
+                // Say how far apart the lists are: usually a clock offset or the wrong file.
+                const auto [d0, d1] = std::minmax_element(depth_stamps.begin(), depth_stamps.end());
+                const auto [r0, r1] = std::minmax_element(rgb_stamps.begin(), rgb_stamps.end());
+                throw std::runtime_error(
+                    "sequence '" + directory_ + "' has no frames: no rgb.txt stamp (" +
+                    stamp_name(*r0) + " .. " + stamp_name(*r1) + ") is within " +
+                    std::to_string(options_.max_time_difference) + " s of a depth.txt stamp (" +
+                    stamp_name(*d0) + " .. " + stamp_name(*d1) + ")");
             }
         }
     }
@@ -239,10 +340,12 @@ Frame TumSequence::load(size_t i) const {
     frame.timestamp = e.depth_timestamp;
 
     const std::string depth_path = resolve(directory_, e.depth_path);
+    check_declared_size(intrinsics_, depth_path);
     frame.depth = read_depth(depth_path, options_.depth_scale);
     check_size(frame.depth, intrinsics_, depth_path);
     if (!e.rgb_path.empty()) {
         const std::string rgb_path = resolve(directory_, e.rgb_path);
+        check_declared_size(intrinsics_, rgb_path);
         frame.color = read_rgb(rgb_path);
         check_size(frame.color, intrinsics_, rgb_path);
     }

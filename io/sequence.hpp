@@ -1,5 +1,6 @@
 #pragma once
 /// @brief Recorded RGB-D sequences in TUM layout, and a prefetcher that decodes ahead.
+#include <istream>
 #include <memory>
 #include <optional>
 #include <string>
@@ -32,6 +33,22 @@ struct FrameEntry {
     std::string depth_path, rgb_path;  ///< absolute or relative to the sequence directory
 };
 
+/// One line of a TUM file list (rgb.txt / depth.txt): `timestamp filename`.
+struct StampedFile {
+    double timestamp = 0;
+    std::string path;
+    size_t line = 0;  ///< 1-based line number in the list
+};
+
+/// Parses a TUM file list (`timestamp filename` per line; '#' comments and blank lines are
+/// skipped) in file order. `name` names the list in errors: throws std::runtime_error
+/// "name:line: ..." for a line with another number of fields or a stamp that is not a finite
+/// number.
+[[nodiscard]] std::vector<StampedFile> parse_file_list(std::istream& in, const std::string& name);
+/// Parses associations.txt (`t_rgb rgb_file t_depth depth_file`, or `depth rgb` recognised by
+/// the paths) in file order; errors as parse_file_list.
+[[nodiscard]] std::vector<FrameEntry> parse_associations(std::istream& in, const std::string& name);
+
 /// A TUM-format sequence: uses associations.txt when present (`t_rgb rgb_file t_depth
 /// depth_file`; a file written as `depth rgb` is recognised by its paths), else associates
 /// rgb.txt and depth.txt as associate.py does (an rgb.txt without entries gives a depth-only
@@ -40,6 +57,10 @@ struct FrameEntry {
 /// first_frame / max_frames select a range; Frame::index counts from the first selected frame.
 /// groundtruth.txt is loaded when present. Throws std::runtime_error naming the directory, file
 /// or line on bad input (missing directory or list files, garbage lines, no matching stamps).
+/// Tolerated problems of the lists become warnings() naming file and line: a line repeating an
+/// earlier timestamp is dropped (the first wins); stamps out of time order are reported (the
+/// rgb / depth lists are associated in time order anyway; associations.txt is used in file
+/// order).
 class TumSequence {
   public:
     TumSequence(const std::string& directory, const SequenceOptions& options = {});
@@ -50,9 +71,12 @@ class TumSequence {
     [[nodiscard]] const std::string& directory() const { return directory_; }
     [[nodiscard]] const Trajectory& groundtruth() const { return groundtruth_; }
     [[nodiscard]] const std::vector<FrameEntry>& entries() const { return entries_; }
+    /// What was tolerated while reading the lists ("file:line: ..."), for the scan report.
+    [[nodiscard]] const std::vector<std::string>& warnings() const { return warnings_; }
 
     /// Decodes frame i. Throws std::runtime_error naming the file when an image is missing,
-    /// corrupt, of the wrong size or pixel type (depth must be 16-bit single channel).
+    /// empty, corrupt, of the wrong size or pixel type (depth must be 16-bit single channel);
+    /// a PNG whose header declares another size than the camera's is refused before decoding.
     /// 0 and 65535 are invalid depth.
     [[nodiscard]] Frame load(size_t i) const;
 
@@ -63,6 +87,7 @@ class TumSequence {
     std::string camera_name_;
     std::vector<FrameEntry> entries_;
     Trajectory groundtruth_;
+    std::vector<std::string> warnings_;
 };
 
 /// Decodes frames ahead of the consumer on a background thread (bounded queue), so I/O

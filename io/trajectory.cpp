@@ -44,8 +44,12 @@ void pose_to_tum(const Eigen::Isometry3d& T, double t[3], double q_xyzw[4]) {
 }
 
 Trajectory read_trajectory(const std::string& path) {
+    std::ifstream in = io_detail::open_for_reading(path, "trajectory");
+    return read_trajectory(in, path);
+}
+
+Trajectory read_trajectory(std::istream& in, const std::string& path) {
     using namespace io_detail;
-    std::ifstream in = open_for_reading(path, "trajectory");
     Trajectory trajectory;
     std::string line;
     for (size_t number = 1; std::getline(in, line); ++number) {

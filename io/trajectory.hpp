@@ -1,5 +1,6 @@
 #pragma once
 /// @brief Stamped poses in TUM format: `timestamp tx ty tz qx qy qz qw`, T_world_camera.
+#include <istream>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,8 @@ void pose_to_tum(const Eigen::Isometry3d& T, double t[3], double q_xyzw[4]);
 /// Reads a TUM trajectory; '#' comments and blank lines are skipped. Throws std::runtime_error
 /// naming the file and line for garbage lines, NaNs or bad quaternions. Result sorted by time.
 Trajectory read_trajectory(const std::string& path);
+/// read_trajectory from a stream; `name` names it in the errors ("name:line: ...").
+Trajectory read_trajectory(std::istream& in, const std::string& name);
 /// Writes atomically (temporary file + rename), fixed notation, 6 decimals for stamps and
 /// 9 significant digits for poses.
 void write_trajectory(const std::string& path, const Trajectory& trajectory);

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages vscan needs, only those that are missing.
 # This script is the single source of what the project installs.
+# Options: --fuzz also installs clang and its runtime (libFuzzer, sanitizers) for tools/fuzz.sh;
+# normal builds use gcc and do not need them.
 set -euo pipefail
 packages=(
   build-essential cmake pkg-config
@@ -8,6 +10,12 @@ packages=(
   libopenmesh-dev libtinygltf-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libnanoflann-dev libgtest-dev libbenchmark-dev
 )
+for arg in "$@"; do
+  case "$arg" in
+    --fuzz) packages+=(clang libclang-rt-14-dev) ;;  # Debian 12's clang is 14
+    *) echo "setup: unknown option '$arg' (known: --fuzz)" >&2; exit 2 ;;
+  esac
+done
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Builds everything with AddressSanitizer + UndefinedBehaviorSanitizer (VSCAN_SANITIZE=ON, gcc,
+# RelWithDebInfo) in build-asan and runs the test suite under ctest; any sanitizer report fails
+# the test that triggered it (halt_on_error). Prints how long the build and the tests took.
+#
+#   tools/sanitize.sh                          # everything but the long real-data scans
+#   VSCAN_SANITIZE_EXCLUDE= tools/sanitize.sh  # everything
+#   tools/sanitize.sh -R Io                    # extra arguments go to ctest
+#
+# OpenVDB, TBB, Embree and OpenCV are prebuilt without sanitizers: ASan still checks every
+# access vscan's code makes (and every malloc/free through its interceptors), not theirs.
+set -euo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BUILD="${VSCAN_ASAN_BUILD:-$REPO/build-asan}"
+JOBS="${JOBS:-2}"
+# The real-data scans (ctest -R RealSequences) run minutes of frames; under ASan (about 2-3x
+# slower) they would dominate CI. They run in the normal build.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences}"
+
+# detect_leaks=0: see docs/ROBUSTNESS.md ("Sanitizers") for why leaks are not checked here.
+# These are exported before the build too: gtest_discover_tests runs each test binary at build
+# time, so a sanitizer report there fails the build.
+export ASAN_OPTIONS="${ASAN_OPTIONS:-halt_on_error=1:abort_on_error=1:detect_leaks=0:check_initialization_order=1:strict_string_checks=1:detect_stack_use_after_return=1}"
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}"
+
+start=$(date +%s)
+cmake -S "$REPO" -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVSCAN_SANITIZE=ON >/dev/null
+cmake --build "$BUILD" -j"$JOBS"
+built=$(date +%s)
+echo "sanitize: build took $((built - start)) s"
+
+args=(--test-dir "$BUILD" --output-on-failure -j"$JOBS" --timeout 1800)
+[ -n "$EXCLUDE" ] && args+=(-E "$EXCLUDE")
+status=0
+ctest "${args[@]}" "$@" || status=$?
+done_at=$(date +%s)
+echo "sanitize: tests took $((done_at - built)) s (excluded: ${EXCLUDE:-nothing})"
+exit "$status"
