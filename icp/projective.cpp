@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
 #include "icp/kernels.hpp"
@@ -36,6 +39,9 @@ struct Association {
     float max_distance_sq = 0;
     float min_normal_cos = 0;
     float huber_delta = 0;
+    float color_weight = 0;  ///< 0: no photometric rows
+    float color_huber_delta = 0;
+    Eigen::Matrix3f R_world_model = Eigen::Matrix3f::Identity();  ///< model camera -> world
 };
 
 Association make_association(const Eigen::Isometry3d& T_world_source, const ProjectiveModel& model,
@@ -51,8 +57,42 @@ Association make_association(const Eigen::Isometry3d& T_world_source, const Proj
     a.max_distance_sq = config.max_distance * config.max_distance;
     a.min_normal_cos = std::cos(config.max_normal_angle_deg * float(M_PI / 180.0));
     a.huber_delta = config.huber_delta;
+    a.color_huber_delta = config.color_huber_delta;
+    a.R_world_model = model.T_world_camera.linear().cast<float>();
     return a;
 }
+
+/// Model intensity with its central-difference gradient, for bilinear lookups: NaN where the
+/// model pixel or a neighbour the difference needs is empty.
+struct IntensityModel {
+    int width = 0, height = 0;
+    std::vector<Eigen::Vector3f> igrad;  ///< (I, dI/du, dI/dv) per model pixel
+
+    explicit IntensityModel(const Image<float>& I) : width(I.width), height(I.height) {
+        igrad.assign(size_t(width) * size_t(height), invalid_point());
+        tbb::parallel_for(tbb::blocked_range<int>(1, std::max(1, height - 1), 16),
+                          [&](const tbb::blocked_range<int>& rows) {
+                              for (int v = rows.begin(); v != rows.end(); ++v) {
+                                  for (int u = 1; u + 1 < width; ++u) {
+                                      const float c = I(u, v);
+                                      const float gu = 0.5f * (I(u + 1, v) - I(u - 1, v));
+                                      const float gv = 0.5f * (I(u, v + 1) - I(u, v - 1));
+                                      igrad[size_t(v) * width + u] = {c, gu, gv};  // NaN spreads
+                                  }
+                              }
+                          });
+    }
+
+    /// Bilinear (I, Iu, Iv) at continuous pixel (x, y); false where any of the 4 is empty.
+    bool sample(float x, float y, Eigen::Vector3f& out) const {
+        const int u0 = int(std::floor(x)), v0 = int(std::floor(y));
+        if (u0 < 0 || v0 < 0 || u0 + 1 >= width || v0 + 1 >= height) return false;
+        const float a = x - float(u0), b = y - float(v0);
+        const Eigen::Vector3f* p = igrad.data() + size_t(v0) * width + u0;
+        out = (p[0] * (1 - a) + p[1] * a) * (1 - b) + (p[width] * (1 - a) + p[width + 1] * a) * b;
+        return out.allFinite();
+    }
+};
 
 constexpr int kChunk = 256;  // source pixels per block
 using Accumulator = RowAccumulator<6, kChunk>;
@@ -63,6 +103,8 @@ struct Block {
     float p[3][kChunk], ns[3][kChunk];  ///< source vertex and normal, camera frame
     float pw[3][kChunk];                ///< p in the world frame
     float q[3][kChunk], n[3][kChunk];   ///< model vertex and normal at the projection
+    float pm[3][kChunk];                ///< p in the model camera frame
+    float mu[kChunk], mv[kChunk];       ///< continuous model pixel of p
     int index[kChunk];                  ///< model pixel, -1 outside the model image
     float r[kChunk];                    ///< residual where an inlier, else 0
     int inlier[kChunk];
@@ -86,6 +128,11 @@ void project_block(const Association& a, int m, Block& __restrict b) {
         // Non-short-circuit &: no branches, so the loop vectorises.
         const bool inside = (mz > 0.0f) & (x >= -0.5f) & (x < u_max) & (y >= -0.5f) & (y < v_max);
         const float xs = inside ? x : 0.0f, ys = inside ? y : 0.0f;  // in range for int()
+        b.pm[0][k] = mx;
+        b.pm[1][k] = my;
+        b.pm[2][k] = mz;
+        b.mu[k] = xs;
+        b.mv[k] = ys;
         const float flat = float(int(ys + 0.5f)) * width + float(int(xs + 0.5f));  // < 2^24
         b.index[k] = inside ? int(flat) : -1;
         b.pw[0][k] = ws.r[0] * px + ws.r[1] * py + ws.r[2] * pz + ws.t[0];
@@ -133,6 +180,44 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
     }
 }
 
+/// Photometric rows for the geometric inliers of a block (see align_projective): r = I_model(x)
+/// - I_source(p) at the continuous model pixel x of p, Jacobian [((p_w - c) x g)^T, g^T] with
+/// g = R_world_model J_project(p_m)^T grad I_model(x). Rows sqrt(w) [J r] into X, zeros where
+/// there is no row; returns the number of rows.
+int photometric_block(const Association& a, int m, const float* source_intensity,
+                      const IntensityModel& model, const Block& b, Accumulator::Buffer& X) {
+    const Eigen::Vector3f pivot = a.pivot;
+    int count = 0;
+    for (int k = 0; k < m; ++k) {
+        Eigen::Vector3f igrad;
+        const float is = source_intensity[k];
+        if (!b.inlier[k] || !std::isfinite(is) || !model.sample(b.mu[k], b.mv[k], igrad)) {
+            X.row(k).setZero();
+            continue;
+        }
+        const float r = igrad[0] - is;
+        const float z = b.pm[2][k], inv_z = 1.0f / z;
+        const float gu = a.fx * igrad[1] * inv_z, gv = a.fy * igrad[2] * inv_z;
+        // J_project^T grad I: d(u, v)/d p_m = [fx/z 0 -fx x/z^2; 0 fy/z -fy y/z^2].
+        const Eigen::Vector3f g_model(gu, gv, -(gu * b.pm[0][k] + gv * b.pm[1][k]) * inv_z);
+        const Eigen::Vector3f g = a.R_world_model * g_model;
+        const Eigen::Vector3f arm(b.pw[0][k] - pivot.x(), b.pw[1][k] - pivot.y(),
+                                  b.pw[2][k] - pivot.z());
+        const Eigen::Vector3f rot = arm.cross(g);
+        const float s =
+            std::sqrt(a.color_weight * RobustKernel::huber_weight(r, a.color_huber_delta));
+        X(k, 0) = s * rot.x();
+        X(k, 1) = s * rot.y();
+        X(k, 2) = s * rot.z();
+        X(k, 3) = s * g.x();
+        X(k, 4) = s * g.y();
+        X(k, 5) = s * g.z();
+        X(k, 6) = s * r;
+        ++count;
+    }
+    return count;
+}
+
 /// KinectFusion's projective data association and point-to-plane linearisation (Newcombe et al.
 /// 2011, sec. 3.5, eq. 16-17; Low 2004) for one source row, accumulated into `system`.
 ///
@@ -141,7 +226,7 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
 /// which every gate rejects); pass C (residual_block) straight into the accumulator's columns.
 /// A and C are plain loops over arrays that the compiler vectorises.
 void accumulate_row(const Association& a, const SourceLevel& source, const ProjectiveModel& model,
-                    int row, LinearSystem6& system) {
+                    const IntensityModel* intensity, int row, LinearSystem6& system) {
     const float* vertices = source.vertices->row(row)->data();
     const float* normals = source.normals ? source.normals->row(row)->data() : nullptr;
     const Eigen::Vector3f* model_vertices = model.vertices->data.data();
@@ -170,6 +255,11 @@ void accumulate_row(const Association& a, const SourceLevel& source, const Proje
         for (int k = 0; k < m; ++k) inliers += b.inlier[k];
         const double sum_r2 = Eigen::Map<const Eigen::VectorXf>(b.r, m).squaredNorm();
         acc.commit(m, size_t(inliers), sum_r2, system);
+        if (intensity) {
+            // Extra rows that change the step, not the geometric count or RMSE.
+            if (photometric_block(a, m, source.intensity->row(row) + u0, *intensity, b, acc.X))
+                acc.commit(m, 0, 0.0, system);
+        }
     }
 }
 
@@ -198,6 +288,9 @@ void check_inputs(const std::vector<SourceLevel>& levels, const ProjectiveModel&
             where + "model maps are " + std::to_string(model.vertices->width) + "x" +
             std::to_string(model.vertices->height) + " but model.K is " +
             std::to_string(model.K.width) + "x" + std::to_string(model.K.height));
+    if (model.intensity &&
+        (model.intensity->width != model.K.width || model.intensity->height != model.K.height))
+        throw std::invalid_argument(where + "model intensity image differs in size from model.K");
     if (levels.empty()) throw std::invalid_argument(where + "no source levels");
     for (size_t l = 0; l < levels.size(); ++l) {
         const SourceLevel& s = levels[l];
@@ -208,6 +301,10 @@ void check_inputs(const std::vector<SourceLevel>& levels, const ProjectiveModel&
             (s.normals->width != s.vertices->width || s.normals->height != s.vertices->height))
             throw std::invalid_argument(where + "source level " + std::to_string(l) +
                                         ": vertex and normal maps differ in size");
+        if (s.intensity &&
+            (s.intensity->width != s.vertices->width || s.intensity->height != s.vertices->height))
+            throw std::invalid_argument(where + "source level " + std::to_string(l) +
+                                        ": intensity and vertex maps differ in size");
     }
 }
 
@@ -219,6 +316,18 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
     check_inputs(levels, model);
     const int num_levels = int(std::min(levels.size(), config.iterations.size()));
 
+    // The model's intensity gradient, once for all levels, when any level uses it.
+    std::optional<IntensityModel> intensity;
+    if (config.color_weight > 0 && model.intensity) {
+        for (int l = 0; l < num_levels; ++l) {
+            if (levels[size_t(l)].intensity && config.iterations[size_t(l)] > 0 &&
+                l >= config.color_min_level) {
+                intensity.emplace(*model.intensity);
+                break;
+            }
+        }
+    }
+
     Result result;
     Eigen::Isometry3d T = T_world_camera_init;
     for (int l = num_levels - 1; l >= 0; --l) {  // coarse to fine
@@ -229,10 +338,16 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
         bool level_converged = false;
         for (int it = 0; it < max_iterations; ++it) {
             const Eigen::Vector3d pivot = T.translation();
-            const Association a = make_association(T, model, config, pivot);
+            Association a = make_association(T, model, config, pivot);
+            const IntensityModel* level_intensity =
+                intensity && source.intensity && l >= config.color_min_level ? &*intensity
+                                                                              : nullptr;
+            if (level_intensity) a.color_weight = config.color_weight;
             const LinearSystem6 system = reduce_rows<6>(
                 source.vertices->height,
-                [&](int row, LinearSystem6& s) { accumulate_row(a, source, model, row, s); },
+                [&](int row, LinearSystem6& s) {
+                    accumulate_row(a, source, model, level_intensity, row, s);
+                },
                 config.deterministic);
             const Step<6> step = solve(system);
             ++result.iterations;

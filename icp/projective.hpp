@@ -18,12 +18,16 @@ struct ProjectiveModel {
     const PointMap* normals = nullptr;
     Intrinsics K;
     Eigen::Isometry3d T_world_camera = Eigen::Isometry3d::Identity();
+    /// Optional: intensity in [0, 1] per model pixel (NaN where empty), for the photometric term.
+    const Image<float>* intensity = nullptr;
 };
 
 /// One level of the source (the new frame), camera frame.
 struct SourceLevel {
     const PointMap* vertices = nullptr;
     const PointMap* normals = nullptr;  ///< for the normal-angle gate
+    /// Optional: intensity in [0, 1] per source pixel, for the photometric term.
+    const Image<float>* intensity = nullptr;
 };
 
 struct ProjectiveIcpConfig {
@@ -33,6 +37,12 @@ struct ProjectiveIcpConfig {
     float huber_delta = 0.01f;                 ///< metres, robust weight on the residual
     double tolerance = 1e-6;                   ///< stop a level when |dx| (rad, m) falls below
     bool deterministic = true;                 ///< result independent of the thread count
+    /// Weight w of the photometric term in E = sum rho(r_plane) + w sum rho_c(r_photo), with
+    /// r_photo an intensity difference in [0, 1] units (0: geometry only). Used at levels where
+    /// both the source level and the model have an intensity image.
+    float color_weight = 0.0f;
+    float color_huber_delta = 0.1f;  ///< intensity units: robust weight on r_photo
+    int color_min_level = 0;  ///< the photometric term runs at levels >= this (0: all)
 };
 
 /// @brief Aligns source levels (finest first; levels[l] matches model resolution only at l = 0:
@@ -47,6 +57,15 @@ struct ProjectiveIcpConfig {
 /// make an inlier with residual r = n . (p_w - q), Huber weight, and Jacobian
 /// [((p_w - c) x n)^T, n^T] for the left update T <- exp_se3_about(dx, c) T, c = the camera
 /// centre at that iteration (icp/se3.hpp). A level stops when |dx| < tolerance.
+///
+/// Photometric term (combined 2D/3D registration, as in Whelan et al., "Robust real-time visual
+/// odometry for dense RGB-D mapping", ICRA 2013, and ElasticFusion): with color_weight > 0 and
+/// intensity images on both sides, every geometric inlier p also gives r_photo =
+/// I_model(project(p_m)) - I_source(p), bilinear in the model image, with Jacobian
+/// [((p_w - c) x g)^T, g^T], g = R_world_model J_project(p_m)^T grad I_model (central
+/// differences, bilinear), Huber weight (color_huber_delta) times color_weight. inliers and rmse
+/// report the geometric term alone; min_eigenvalue and condition are of the system solved
+/// (both terms: texture makes a plane seen alone well-conditioned).
 ///
 /// Result: converged = the last level that ran stopped on the tolerance; inliers, inlier_ratio
 /// (over valid source vertices), rmse (plain, unweighted RMSE of r over inliers, metres),

@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <tbb/blocked_range.h>
@@ -265,9 +267,14 @@ Rgb8 to_rgb8(const Eigen::Vector3f& c) {
 
 }  // namespace
 
-void raycast_into(const tsdf::Volume& volume, const Intrinsics& K,
+void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
                   const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config,
                   const Prediction* previous, Prediction& out) {
+    if (config.level < 0 || config.level > 4) {
+        throw std::invalid_argument("raycast: level must be in [0, 4], got " +
+                                    std::to_string(config.level));
+    }
+    const Intrinsics K = K_full.level(config.level);
     // Checked before `out` changes: it may be *previous.
     const bool use_previous =
         previous && previous->depth.width == K.width && previous->depth.height == K.height;

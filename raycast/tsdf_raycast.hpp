@@ -23,6 +23,9 @@ struct RaycastConfig {
     float min_depth = 0.2f;
     float max_depth = 5.0f;
     bool compute_color = true;  ///< trilinear colour at each hit (off saves ~8 lookups a pixel)
+    /// Pyramid level of the prediction: 0 casts one ray per pixel of K, 1 casts at K.level(1)
+    /// (half width and height, a quarter of the rays). The prediction's K says which.
+    int level = 0;
 };
 
 /// Casts one ray per pixel (parallel over 16x16 pixel blocks) to the first + to - zero crossing

@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -368,6 +369,57 @@ FramePyramid preprocess(const DepthImage& depth, const Intrinsics& K,
     FramePyramid pyramid;
     preprocess(depth, K, config, pyramid);
     return pyramid;
+}
+
+void intensity_pyramid(const ColorImage& color, FramePyramid& pyramid) {
+    if (pyramid.levels.empty()) return;
+    const Intrinsics& K0 = pyramid.levels[0].K;
+    if (color.width != K0.width || color.height != K0.height) {
+        throw std::invalid_argument("scanner::intensity_pyramid: colour image is " +
+                                    std::to_string(color.width) + "x" +
+                                    std::to_string(color.height) + ", depth is " +
+                                    std::to_string(K0.width) + "x" + std::to_string(K0.height));
+    }
+    for (size_t l = 0; l < pyramid.levels.size(); ++l) {
+        PyramidLevel& level = pyramid.levels[l];
+        Image<float>& out = level.intensity;
+        out.width = level.K.width;
+        out.height = level.K.height;
+        out.data.resize(size_t(out.width) * size_t(out.height));
+        tbb::parallel_for(tbb::blocked_range<int>(0, out.height, 16), [&](const auto& rows) {
+            for (int v = rows.begin(); v != rows.end(); ++v) {
+                float* dst = out.row(v);
+                if (l == 0) {
+                    const Rgb8* src = color.row(v);
+                    for (int u = 0; u < out.width; ++u) dst[u] = luma(src[u]);
+                } else {
+                    const Image<float>& fine = pyramid.levels[l - 1].intensity;
+                    const float* a = fine.row(2 * v);
+                    const float* b = fine.row(2 * v + 1);
+                    for (int u = 0; u < out.width; ++u) {
+                        dst[u] = 0.25f * (a[2 * u] + a[2 * u + 1] + b[2 * u] + b[2 * u + 1]);
+                    }
+                }
+            }
+        });
+    }
+}
+
+void masked_intensity(const ColorImage& color, const PointMap& vertices, Image<float>& out) {
+    out.width = vertices.width;
+    out.height = vertices.height;
+    out.data.resize(size_t(out.width) * size_t(out.height));
+    if (color.width != vertices.width || color.height != vertices.height) {
+        throw std::invalid_argument("scanner::masked_intensity: colour and vertex maps differ");
+    }
+    tbb::parallel_for(tbb::blocked_range<int>(0, out.height, 16), [&](const auto& rows) {
+        for (int v = rows.begin(); v != rows.end(); ++v) {
+            for (int u = 0; u < out.width; ++u) {
+                out(u, v) = valid(vertices(u, v)) ? luma(color(u, v))
+                                                  : std::numeric_limits<float>::quiet_NaN();
+            }
+        }
+    });
 }
 
 }  // namespace vscan::scanner

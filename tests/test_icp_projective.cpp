@@ -113,13 +113,21 @@ Scene corner_scene() {
 
 struct Maps {
     PointMap vertices, normals;  // camera frame
+    Image<float> intensity;      // texture() at the hit, NaN where none
 };
+
+/// A smooth procedural texture in [0.2, 0.8] on world points, for the photometric term.
+float texture(const Eigen::Vector3d& p) {
+    return float(0.5 + 0.2 * std::sin(11.0 * p.x()) * std::cos(13.0 * p.y()) +
+                 0.1 * std::sin(7.0 * p.z() + 5.0 * p.x()));
+}
 
 /// Renders camera-frame vertex and normal maps; depth noise (metres, along the ray) optional.
 Maps render(const Scene& scene, const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
             double noise_sigma = 0, unsigned seed = 1) {
     Maps m{PointMap(K.width, K.height, invalid_point()),
-           PointMap(K.width, K.height, invalid_point())};
+           PointMap(K.width, K.height, invalid_point()),
+           Image<float>(K.width, K.height, std::numeric_limits<float>::quiet_NaN())};
     std::mt19937 rng(seed);
     std::normal_distribution<double> noise(0.0, noise_sigma);
     const Eigen::Matrix3d R = T_world_camera.linear();
@@ -135,6 +143,7 @@ Maps render(const Scene& scene, const Intrinsics& K, const Eigen::Isometry3d& T_
             if (n.dot(dc) > 0) n = -n;
             m.vertices(u, v) = (z * dc).cast<float>();
             m.normals(u, v) = n.cast<float>();
+            m.intensity(u, v) = texture(o + hit.t * (R * dc));
         }
     return m;
 }
@@ -164,14 +173,17 @@ struct Problem {
     Intrinsics K;
     Eigen::Isometry3d T_model, T_source;
     PointMap model_vertices, model_normals;
+    Image<float> model_intensity;
     std::vector<Maps> source;  // finest first
 
-    [[nodiscard]] ProjectiveModel model() const {
-        return {&model_vertices, &model_normals, K, T_model};
+    [[nodiscard]] ProjectiveModel model(bool with_intensity = false) const {
+        return {&model_vertices, &model_normals, K, T_model,
+                with_intensity ? &model_intensity : nullptr};
     }
-    [[nodiscard]] std::vector<SourceLevel> levels() const {
+    [[nodiscard]] std::vector<SourceLevel> levels(bool with_intensity = false) const {
         std::vector<SourceLevel> l;
-        for (const Maps& m : source) l.push_back({&m.vertices, &m.normals});
+        for (const Maps& m : source)
+            l.push_back({&m.vertices, &m.normals, with_intensity ? &m.intensity : nullptr});
         return l;
     }
 };
@@ -185,6 +197,7 @@ Problem make_problem(const Scene& scene, const Eigen::Isometry3d& T_model,
     const Maps model = render(scene, p.K, T_model, noise, 7);
     p.model_vertices = to_world(model.vertices, T_model, false);
     p.model_normals = to_world(model.normals, T_model, true);
+    p.model_intensity = model.intensity;
     for (int l = 0; l < levels; ++l)
         p.source.push_back(render(scene, p.K.level(l), T_source, noise, 100 + l));
     return p;
@@ -442,6 +455,48 @@ TEST(IcpProjective, SinglePlaneIsReportedDegenerate) {
     const Eigen::Vector3d x = res.transform * Eigen::Vector3d(0.0, 0.0, 1.5);
     const Eigen::Vector3d x_true = p.T_source * Eigen::Vector3d(0.0, 0.0, 1.5);
     EXPECT_LT(std::abs(n.dot(x - x_true)), 1e-4);
+}
+
+// A textured plane seen alone: geometry fixes only the motion along its normal and the two
+// tilts; the photometric term (intensity differences with image gradients) fixes the rest.
+TEST(IcpProjective, PhotometricTermRecoversMotionAlongATexturedPlane) {
+    Scene plane;
+    plane.planes = {{Eigen::Vector3d(0.2, -0.3, -1.0).normalized(), -2.0}};
+    const Problem p = make_problem(plane, pose_a(), pose_b());
+    const Result geometric = align_projective(p.levels(true), p.model(true), p.T_model);
+    ProjectiveIcpConfig config;
+    config.color_weight = 1.0f;
+    const Result combined = align_projective(p.levels(true), p.model(true), p.T_model, config);
+    const double dt_geo = translation_error(geometric.transform, p.T_source);
+    const double dt = translation_error(combined.transform, p.T_source);
+    const double dr = rotation_error_deg(combined.transform, p.T_source);
+    std::cout << "textured plane: geometry only dt " << dt_geo * 1e3 << " mm; with photometric dt "
+              << dt * 1e3 << " mm, dr " << dr << " deg, iterations " << combined.iterations
+              << ", min eig " << combined.min_eigenvalue << " (geometry only "
+              << geometric.min_eigenvalue << ")\n";
+    EXPECT_GT(dt_geo, 0.01);  // color_weight 0 (default): the intensity images are ignored
+    EXPECT_LT(dt, 1e-3);
+    EXPECT_LT(dr, 0.05);
+    EXPECT_GT(combined.min_eigenvalue, 1e3 * geometric.min_eigenvalue);
+    // inliers and rmse stay those of the geometric term.
+    EXPECT_EQ(combined.inliers > 100000u, true);
+    EXPECT_LT(combined.rmse, 2e-4);
+}
+
+// Intensity images of the wrong size are refused.
+TEST(IcpProjective, PhotometricInputsMustMatchTheirMaps) {
+    const Problem p = make_problem(corner_scene(), pose_a(), pose_b(), 0, 1);
+    const Image<float> small(10, 10, 0.5f);
+    ProjectiveModel model = p.model(true);
+    model.intensity = &small;
+    ProjectiveIcpConfig config;
+    config.color_weight = 1.0f;
+    EXPECT_THROW((void)align_projective(p.levels(true), model, p.T_model, config),
+                 std::invalid_argument);
+    std::vector<SourceLevel> levels = p.levels(true);
+    levels[0].intensity = &small;
+    EXPECT_THROW((void)align_projective(levels, p.model(true), p.T_model, config),
+                 std::invalid_argument);
 }
 
 TEST(IcpProjective, ResultIndependentOfThreadCount) {
