@@ -7,6 +7,8 @@
 /// begin, in the residual's own units (metres for point-to-plane).
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
+#include <vector>
 
 namespace vscan::icp {
 
@@ -16,12 +18,21 @@ enum class KernelType {
     Tukey,  ///< biweight, rho flat beyond s;            w = (1 - (r/s)^2)^2 if |r| <= s, else 0
     GemanMcClure,  ///< rho = (r^2/2) / (1 + r^2/s^2);          w = 1 / (1 + r^2/s^2)^2
     Cauchy,        ///< rho = (s^2/2) log(1 + r^2/s^2);         w = 1 / (1 + r^2/s^2)
+    /// Trimmed least squares: w = 1 if |r| <= s, else 0, with s the per-iteration threshold that
+    /// keeps the best fraction of the residuals (trim_threshold below; Chetverikov et al. 2002,
+    /// "The trimmed iterative closest point algorithm").
+    Trimmed,
+    /// Sparse lp, p < 1 (Bouaziz et al. 2013, "Sparse Iterative Closest Point"): rho = |r|^p,
+    /// w = p max(|r|, s)^(p - 2); s regularises the weight near 0, where it is unbounded. Not
+    /// normalised to w(0) = 1: w(s) = p s^(p-2) (only ratios matter within one term).
+    SparseLp,
 };
 
 /// A kernel and its scale s (Huber's delta, Tukey's c, ...); s is unused by L2.
 struct RobustKernel {
     KernelType type = KernelType::L2;
     float scale = 1.0f;
+    float p = 0.5f;  ///< exponent of SparseLp (0 < p < 1); unused by the others
 
     /// @brief The IRLS weight of residual r (formulas at KernelType).
     [[nodiscard]] float weight(float r) const {
@@ -44,6 +55,10 @@ struct RobustKernel {
                 const float u = r / scale;
                 return 1.0f / (1.0f + u * u);
             }
+            case KernelType::Trimmed:
+                return std::fabs(r) <= scale ? 1.0f : 0.0f;
+            case KernelType::SparseLp:
+                return p * std::pow(std::max(std::fabs(r), scale), p - 2.0f);
         }
         return 1.0f;
     }
@@ -54,5 +69,19 @@ struct RobustKernel {
         return std::min(1.0f, delta / std::fabs(r));
     }
 };
+
+/// @brief The threshold of the Trimmed kernel: the keep_fraction quantile of |r| (the
+/// ceil(keep_fraction n)-th smallest), recomputed every iteration from that iteration's
+/// residuals. Reorders `abs_residuals` (nth_element, O(n)); an empty input gives 0;
+/// keep_fraction is clamped to (0, 1].
+[[nodiscard]] inline float trim_threshold(std::vector<float>& abs_residuals, float keep_fraction) {
+    if (abs_residuals.empty()) return 0.0f;
+    const float f = std::clamp(keep_fraction, 1e-6f, 1.0f);
+    const size_t n = abs_residuals.size();
+    const size_t k = std::min(n - 1, size_t(std::ceil(f * double(n))) - 1);
+    std::nth_element(abs_residuals.begin(), abs_residuals.begin() + std::ptrdiff_t(k),
+                     abs_residuals.end());
+    return abs_residuals[k];
+}
 
 }  // namespace vscan::icp

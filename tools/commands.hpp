@@ -22,5 +22,6 @@ Command add_render_command(CLI::App& app);
 Command add_eval_command(CLI::App& app);
 Command add_bench_command(CLI::App& app);
 Command add_flow_command(CLI::App& app);
+Command add_align_command(CLI::App& app);
 
 }  // namespace vscan::cli

@@ -1,0 +1,81 @@
+#include "icp/correspondence.hpp"
+
+#include <nanoflann.hpp>
+
+namespace vscan::icp {
+namespace {
+
+struct CloudAdaptor {
+    const std::vector<Eigen::Vector3f>* points = nullptr;
+    [[nodiscard]] size_t kdtree_get_point_count() const { return points->size(); }
+    [[nodiscard]] float kdtree_get_pt(size_t i, size_t dim) const { return (*points)[i][int(dim)]; }
+    template <class Box>
+    bool kdtree_get_bbox(Box&) const {
+        return false;
+    }
+};
+using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>,
+                                                 CloudAdaptor, 3, unsigned>;
+
+/// Nearest neighbour within a radius: the search starts with the gate as its worst distance,
+/// so subtrees beyond the gate are never visited (a far outlier costs a few nodes, not a
+/// descent to the nearest leaf and back).
+struct NearestWithin {
+    float worst;
+    unsigned index = 0;
+    bool found = false;
+    explicit NearestWithin(float radius_sq) : worst(radius_sq) {}
+    [[nodiscard]] float worstDist() const { return worst; }
+    [[nodiscard]] bool full() const { return found; }
+    bool addPoint(float dist, unsigned i) {
+        if (dist <= worst) {
+            worst = dist;
+            index = i;
+            found = true;
+        }
+        return true;
+    }
+};
+
+}  // namespace
+
+struct KdTreeSearch::Impl {
+    PointCloud cloud;
+    CloudAdaptor adaptor;
+    std::unique_ptr<Tree> tree;
+};
+
+KdTreeSearch::KdTreeSearch(PointCloud target, int leaf_size) : impl_(std::make_unique<Impl>()) {
+    impl_->cloud = std::move(target);
+    impl_->adaptor.points = &impl_->cloud.points;
+    impl_->tree = std::make_unique<Tree>(3, impl_->adaptor,
+                                         nanoflann::KDTreeSingleIndexAdaptorParams(leaf_size));
+    impl_->tree->buildIndex();
+}
+
+KdTreeSearch::~KdTreeSearch() = default;
+
+bool KdTreeSearch::find(const Eigen::Vector3f& query, float max_distance_sq, Match& match) const {
+    if (impl_->cloud.empty()) return false;
+    NearestWithin result(max_distance_sq);
+    impl_->tree->findNeighbors(result, query.data(), nanoflann::SearchParams());
+    if (!result.found) return false;
+    const unsigned index = result.index;
+    const float d2 = result.worst;
+    match.point = impl_->cloud.points[index];
+    if (impl_->cloud.has_normals()) match.normal = impl_->cloud.normals[index];
+    match.distance_sq = d2;
+    return true;
+}
+
+bool KdTreeSearch::has_normals() const { return impl_->cloud.has_normals(); }
+
+size_t KdTreeSearch::knn(const Eigen::Vector3f& query, size_t k, unsigned* indices,
+                         float* dist_sq) const {
+    if (impl_->cloud.empty()) return 0;
+    return impl_->tree->knnSearch(query.data(), k, indices, dist_sq);
+}
+
+const PointCloud& KdTreeSearch::cloud() const { return impl_->cloud; }
+
+}  // namespace vscan::icp

@@ -1,0 +1,60 @@
+#pragma once
+/// @brief Correspondence search behind one small interface: for a (moved) source point, the
+/// matching target point and its normal, within a gate.
+///
+/// Implementations: KdTreeSearch (closest point of a target point set, nanoflann, built once
+/// and reused across iterations), raycast::MeshCorrespondence (closest point on a triangle mesh,
+/// Embree point queries; in raycast/ because icp/ does not depend on Embree). The projective
+/// lookup of the scanner (icp/projective.cpp) is the same operation specialised to an
+/// image-shaped model: it projects the point into the model camera instead of searching, and
+/// is kept inline there because the frame-rate loop vectorises it.
+#include <memory>
+
+#include <Eigen/Core>
+
+#include "icp/point_cloud.hpp"
+
+namespace vscan::icp {
+
+/// A match: target point, its unit normal (NaN when the target has none) and the squared
+/// distance from the query.
+struct Match {
+    Eigen::Vector3f point = Eigen::Vector3f::Zero();
+    Eigen::Vector3f normal = Eigen::Vector3f::Constant(NAN);
+    float distance_sq = 0;
+};
+
+class CorrespondenceSearch {
+  public:
+    virtual ~CorrespondenceSearch() = default;
+    /// @brief The target's closest match to `query` (target frame) if it lies within
+    /// sqrt(max_distance_sq); false otherwise. Must be thread-safe (called from TBB workers).
+    [[nodiscard]] virtual bool find(const Eigen::Vector3f& query, float max_distance_sq,
+                                    Match& match) const = 0;
+    /// @brief Whether matches carry normals (point-to-plane needs them).
+    [[nodiscard]] virtual bool has_normals() const = 0;
+};
+
+/// @brief Closest point of a target point set: a nanoflann k-d tree built once in the
+/// constructor. The cloud is copied (the search owns what it indexes).
+class KdTreeSearch final : public CorrespondenceSearch {
+  public:
+    explicit KdTreeSearch(PointCloud target, int leaf_size = 10);
+    ~KdTreeSearch() override;
+    KdTreeSearch(const KdTreeSearch&) = delete;
+    KdTreeSearch& operator=(const KdTreeSearch&) = delete;
+
+    [[nodiscard]] bool find(const Eigen::Vector3f& query, float max_distance_sq,
+                            Match& match) const override;
+    [[nodiscard]] bool has_normals() const override;
+    /// @brief Indices and squared distances of the k nearest target points, nearest first;
+    /// returns how many were found (fewer than k for a small cloud).
+    size_t knn(const Eigen::Vector3f& query, size_t k, unsigned* indices, float* dist_sq) const;
+    [[nodiscard]] const PointCloud& cloud() const;
+
+  private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace vscan::icp
