@@ -8,7 +8,6 @@
 #include <nlohmann/json.hpp>
 
 #include "io/file_util.hpp"
-#include "io/mesh_io.hpp"
 #include "io/trajectory.hpp"
 
 namespace vscan::scanner {
@@ -22,11 +21,12 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     j["sequence"] = sequence.directory();
     j["camera"] = sequence.camera_name();
     const auto& K = sequence.intrinsics();
-    j["intrinsics"] = {{"fx", K.fx}, {"fy", K.fy}, {"cx", K.cx}, {"cy", K.cy},
-                       {"width", K.width}, {"height", K.height}};
+    j["intrinsics"] = {{"fx", K.fx}, {"fy", K.fy},       {"cx", K.cx},
+                       {"cy", K.cy}, {"width", K.width}, {"height", K.height}};
     j["frames"] = s.frames;
     j["frames_tracked"] = s.frames_tracked;
     j["frames_lost"] = s.frames_lost;
+    j["frames_recovered"] = s.frames_recovered;
     j["frames_skipped"] = s.frames_skipped;
     j["frames_processed"] = s.per_frame.size();
     j["interrupted"] = s.interrupted;
@@ -38,7 +38,11 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     j["peak_rss_mb"] = s.peak_rss_mb;
     j["voxel_size"] = config.volume.voxel_size;
     j["truncation"] = config.volume.truncation;
-    j["map"] = {{"leaves", s.map_leaves}, {"memory_mb", s.map_mb}};
+    j["map"] = {{"backend", s.map_backend}, {"memory_mb", s.map_mb}};
+    if (config.map == MapKind::kTsdf)
+        j["map"]["leaves"] = s.map_leaves;
+    else
+        j["map"]["surfels"] = s.map_surfels;
     j["mesh"] = {{"vertices", s.mesh_vertices}, {"faces", s.mesh_faces}};
     j["warnings"] = s.warnings;
     // Runs of consecutive lost frames, as [first index, last index].
@@ -64,6 +68,7 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
                              {"min_eigenvalue", f.icp.min_eigenvalue},
                              {"ms", ms}};
         if (!f.tracked) fj["lost_reason"] = f.lost_reason;
+        if (f.recovered) fj["recovered"] = true;
         frames.push_back(fj);
     }
     j["per_frame"] = frames;
@@ -85,6 +90,7 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
 
     ScanSummary s;
     s.frames = sequence.size();
+    s.warnings = sequence.warnings();  // list lines dropped or out of order, by file:line
     Scanner scanner(sequence.intrinsics(), config);
     std::array<size_t, kStageCount> stage_count{};
 
@@ -98,8 +104,8 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
         if (!item) break;
         if (!item->frame) {
             ++s.frames_skipped;
-            s.warnings.push_back("frame " + std::to_string(item->index) + " skipped: " +
-                                 item->error);
+            s.warnings.push_back("frame " + std::to_string(item->index) +
+                                 " skipped: " + item->error);
             continue;
         }
         FrameResult r = scanner.process(*item->frame);
@@ -109,6 +115,7 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
         for (int k = 0; k < kStageCount; ++k)
             if (r.ms[k] > 0 || k == kDecode) s.mean_ms[k] += r.ms[k], ++stage_count[k];
         (r.tracked ? s.frames_tracked : s.frames_lost)++;
+        if (r.recovered) ++s.frames_recovered;
         s.per_frame.push_back(r);
         if (progress) progress(r, s.per_frame.size() + s.frames_skipped, s.frames);
         if (options.stop && options.stop->load()) {
@@ -117,6 +124,12 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
             break;
         }
     }
+    // Nothing decoded: empty outputs would look like a result. The last warning names a file.
+    if (s.per_frame.empty() && !s.interrupted) {
+        throw std::runtime_error("no frame of '" + sequence.directory() + "' could be decoded (" +
+                                 std::to_string(s.frames_skipped) + " skipped); last: " +
+                                 (s.warnings.empty() ? std::string("-") : s.warnings.back()));
+    }
     s.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
     const size_t processed = s.per_frame.size();
     s.fps = s.seconds > 0 ? double(processed) / s.seconds : 0;
@@ -124,18 +137,18 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
         if (stage_count[k]) s.mean_ms[k] /= double(stage_count[k]);
 
     write_trajectory((out / "trajectory.txt").string(), scanner.trajectory());
-    if (options.write_mesh) {
-        const TriMesh mesh = scanner.volume().extract_mesh(options.mesh_min_weight);
-        s.mesh_vertices = mesh.n_vertices();
-        s.mesh_faces = mesh.n_faces();
-        write_ply((out / "mesh.ply").string(), mesh);
-        write_glb((out / "mesh.glb").string(), mesh);
-    }
-    if (options.write_map)
-        write_atomically((out / "map.vdb").string(),
-                         [&](const std::string& tmp) { scanner.volume().save(tmp); });
-    s.map_leaves = scanner.volume().leaf_count();
-    s.map_mb = double(scanner.volume().memory_bytes()) / (1024.0 * 1024.0);
+    MapExportOptions mo;
+    mo.output_dir = options.output_dir;
+    mo.mesh_min_weight = options.mesh_min_weight;
+    mo.write_map = options.write_map;
+    mo.write_mesh = options.write_mesh;
+    const MapExportResult exported = scanner.map().export_to(mo);
+    s.mesh_vertices = exported.mesh_vertices;
+    s.mesh_faces = exported.mesh_faces;
+    const MapStatistics stats = scanner.map().statistics();
+    s.map_backend = stats.backend;
+    (config.map == MapKind::kTsdf ? s.map_leaves : s.map_surfels) = stats.elements;
+    s.map_mb = double(stats.memory_bytes) / (1024.0 * 1024.0);
     s.peak_rss_mb = peak_rss_mb();
     write_file_atomically((out / "report.json").string(),
                           report_json(s, config, sequence).dump(2) + "\n");

@@ -1,8 +1,12 @@
 #include "scanner/scanner.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <stdexcept>
+
+#include "scanner/tsdf_map.hpp"
 
 namespace vscan::scanner {
 namespace {
@@ -18,15 +22,31 @@ double rotation_deg(const Eigen::Isometry3d& T) {
 
 }  // namespace
 
-Scanner::Scanner(const Intrinsics& K, const ScanConfig& config)
-    : K_(K), config_(config), volume_(config.volume) {
+Scanner::Scanner(const Intrinsics& K, const ScanConfig& config) : K_(K), config_(config) {
     // The preprocessing range and the integration range are one setting: the volume's.
     config_.preprocess.min_depth = config_.volume.min_depth;
     config_.preprocess.max_depth = config_.volume.max_depth;
     config_.raycast.min_depth = config_.volume.min_depth;
+    // The photometric term needs the model's colour; geometry-only tracking does not.
+    config_.raycast.compute_color = config_.icp.color_weight > 0;
+    config_.surfels.min_depth = config_.volume.min_depth;
+    config_.surfels.max_depth = config_.volume.max_depth;
+    if (config_.map == MapKind::kTsdf)
+        map_ = std::make_unique<TsdfMap>(config_.volume, config_.raycast);
+    else
+        map_ = std::make_unique<SurfelMap>(config_.surfels, config_.volume);
 }
 
-std::string Scanner::reject_reason(const icp::Result& r, const Eigen::Isometry3d& T_prev) const {
+const tsdf::Volume& Scanner::volume() const {
+    const auto* tsdf = dynamic_cast<const TsdfMap*>(map_.get());
+    if (!tsdf)
+        throw std::logic_error(std::string("Scanner::volume(): the map backend is ") +
+                               map_kind_name(map_->kind()) + ", not tsdf");
+    return tsdf->volume();
+}
+
+std::string Scanner::reject_reason(const icp::Result& r, const Eigen::Isometry3d& T_prev,
+                                   double motion_scale) const {
     const auto& g = config_.gates;
     char buf[128];
     if (r.inlier_ratio < g.min_inlier_ratio) {
@@ -44,8 +64,8 @@ std::string Scanner::reject_reason(const icp::Result& r, const Eigen::Isometry3d
         return buf;
     }
     const Eigen::Isometry3d motion = T_prev.inverse() * r.transform;
-    if (motion.translation().norm() > g.max_translation ||
-        rotation_deg(motion) > g.max_rotation_deg) {
+    if (motion.translation().norm() > g.max_translation * motion_scale ||
+        rotation_deg(motion) > g.max_rotation_deg * motion_scale) {
         std::snprintf(buf, sizeof buf, "implausible motion (%.3f m, %.1f deg)",
                       motion.translation().norm(), rotation_deg(motion));
         return buf;
@@ -66,18 +86,45 @@ FrameResult Scanner::process(const Frame& frame) {
     out.ms[kPreprocess] = ms_since(t0);
 
     Eigen::Isometry3d T = T_last_;
-    if (!prediction_) {
+    if (!has_prediction_) {
         out.tracked = true;  // the first frame defines the world frame
     } else {
         t0 = Clock::now();
+        // Combined 2D/3D tracking when asked: the frame's luma against the prediction's.
+        const bool photometric = config_.icp.color_weight > 0 && !frame.color.empty() &&
+                                 prediction_.color.width == prediction_.vertices.width;
+        if (photometric) {
+            intensity_pyramid(frame.color, pyramid_);
+            masked_intensity(prediction_.color, prediction_.vertices, model_intensity_);
+        }
         std::vector<icp::SourceLevel> levels;
-        for (const auto& l : pyramid.levels) levels.push_back({&l.vertices, &l.normals});
-        const icp::ProjectiveModel model{&prediction_->vertices, &prediction_->normals,
-                                         prediction_->K, prediction_->T_world_camera};
+        for (const auto& l : pyramid.levels)
+            levels.push_back({&l.vertices, &l.normals, photometric ? &l.intensity : nullptr});
+        const icp::ProjectiveModel model{&prediction_.vertices, &prediction_.normals, prediction_.K,
+                                         prediction_.T_world_camera,
+                                         photometric ? &model_intensity_ : nullptr};
         const Eigen::Isometry3d T_init = config_.constant_velocity ? T_last_ * velocity_ : T_last_;
         out.icp = icp::align_projective(levels, model, T_init, config_.icp);
+        // Motion gates scale with the time since the last tracked frame (lost frames, gaps).
+        const double motion_scale = std::max(1.0, (frame.timestamp - t_last_) * config_.gates.fps);
+        out.lost_reason = reject_reason(out.icp, T_last_, motion_scale);
+        if (!out.lost_reason.empty() && config_.recovery.enabled) {
+            // Recovery: a wide search at the coarse levels from the last good pose, then the
+            // normal ICP from there. Accepted only when it passes the same gates.
+            icp::ProjectiveIcpConfig wide = config_.icp;
+            wide.max_distance = config_.recovery.max_distance;
+            wide.max_normal_angle_deg = config_.recovery.max_normal_angle_deg;
+            wide.iterations = config_.recovery.iterations;
+            const icp::Result coarse = icp::align_projective(levels, model, T_last_, wide);
+            const icp::Result retry =
+                icp::align_projective(levels, model, coarse.transform, config_.icp);
+            if (reject_reason(retry, T_last_, motion_scale).empty()) {
+                out.icp = retry;
+                out.lost_reason.clear();
+                out.recovered = true;
+            }
+        }
         out.ms[kTrack] = ms_since(t0);
-        out.lost_reason = reject_reason(out.icp, T_last_);
         out.tracked = out.lost_reason.empty();
         if (out.tracked) T = out.icp.transform;
     }
@@ -85,21 +132,17 @@ FrameResult Scanner::process(const Frame& frame) {
 
     if (out.tracked) {
         t0 = Clock::now();
-        volume_.integrate(frame.depth, frame.color, K_, T);
+        map_->integrate(frame, pyramid, K_, T);
         out.ms[kIntegrate] = ms_since(t0);
 
         t0 = Clock::now();
-        // In place: each pixel starts its ray from its own previous depth, and the images
-        // are reused rather than allocated every frame.
-        if (prediction_) {
-            raycast::raycast_into(volume_, K_, T, config_.raycast, &*prediction_, *prediction_);
-        } else {
-            prediction_ = raycast::raycast(volume_, K_, T, config_.raycast);
-        }
+        map_->predict(K_, T, prediction_);  // in place, reusing the images
+        has_prediction_ = true;
         out.ms[kRaycast] = ms_since(t0);
 
         if (frames_seen_ > 0) velocity_ = T_last_.inverse() * T;
         T_last_ = T;
+        t_last_ = frame.timestamp;
         trajectory_.push_back({frame.timestamp, T});
     } else {
         // A lost frame is neither fused nor trusted as a motion estimate: the next frame is

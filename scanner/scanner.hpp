@@ -1,8 +1,8 @@
 #pragma once
 /// @brief The KinectFusion loop for one frame: preprocess → track against the model prediction
-/// → integrate into the TSDF → raycast the prediction for the next frame.
+/// → integrate into the map (TSDF or surfels) → predict the model for the next frame.
 #include <array>
-#include <optional>
+#include <memory>
 #include <string>
 
 #include <Eigen/Geometry>
@@ -12,7 +12,9 @@
 #include "io/sequence.hpp"
 #include "io/trajectory.hpp"
 #include "raycast/tsdf_raycast.hpp"
+#include "scanner/map.hpp"
 #include "scanner/preprocess.hpp"
+#include "scanner/surfel_map.hpp"
 #include "tsdf/volume.hpp"
 
 namespace vscan::scanner {
@@ -23,21 +25,42 @@ struct TrackingGates {
     double min_eigenvalue = 1e-6;    ///< of JᵀJ / inliers: below it the geometry is degenerate
     double max_translation = 0.15;   ///< metres between consecutive frames
     double max_rotation_deg = 15.0;  ///< degrees between consecutive frames
+    /// The motion gates are per frame interval at this rate: a gap of dt seconds since the last
+    /// tracked frame allows max(1, dt * fps) times as much motion.
+    double fps = 30.0;
+};
+
+/// What the scanner does when a frame fails the gates: before giving up on it, a wider search
+/// against the same model from the last good pose (coarse levels, wide correspondence gates),
+/// then the normal ICP from where that search ended; the result must pass the same gates.
+struct RecoveryConfig {
+    bool enabled = true;
+    float max_distance = 0.4f;                  ///< metres, correspondence gate of the search
+    float max_normal_angle_deg = 60.0f;         ///< normal gate of the wide search
+    std::vector<int> iterations = {0, 15, 30};  ///< per level, finest first: coarse levels only
 };
 
 struct ScanConfig {
+    MapKind map = MapKind::kTsdf;  ///< the backend the frames are fused into
+    /// The TSDF backend's volume; its depth range is also the preprocessing range and the
+    /// surfel backend's, and the surfel backend fuses its mesh at this voxel size.
     tsdf::VolumeConfig volume;
+    SurfelConfig surfels;  ///< the surfel backend
     PreprocessConfig preprocess;
     icp::ProjectiveIcpConfig icp;
-    raycast::RaycastConfig raycast;
+    /// Level 1 by default: a quarter of the rays, the same ATE (synthetic 0.9 mm, RedKitchen
+    /// 2.88 vs 2.83 cm, fr1_rpy 8.7 vs 11.4 cm) at a third of the raycast time.
+    raycast::RaycastConfig raycast{.level = 1};
     TrackingGates gates;
+    RecoveryConfig recovery;
     /// Start ICP from the last pose times the last motion (else from the last pose). Off by
     /// default: measured on the synthetic default (60 frames) it raised ATE from 0.9 mm to
     /// 6.6 mm and lost 12 frames; on fr1_rpy it loses frames. See docs/BENCHMARKS.md.
     bool constant_velocity = false;
 };
 
-/// Stage timings of one frame, milliseconds.
+/// Stage timings of one frame, milliseconds ("raycast" is the map's prediction: a TSDF
+/// raycast or a surfel splat).
 enum Stage { kDecode, kPreprocess, kTrack, kIntegrate, kRaycast, kStageCount };
 inline constexpr std::array<const char*, kStageCount> kStageNames = {
     "decode", "preprocess", "track", "integrate", "raycast"};
@@ -45,7 +68,8 @@ inline constexpr std::array<const char*, kStageCount> kStageNames = {
 struct FrameResult {
     int index = 0;
     double timestamp = 0;
-    bool tracked = false;  ///< false: tracking failed, the frame was not fused
+    bool tracked = false;    ///< false: tracking failed, the frame was not fused
+    bool recovered = false;  ///< tracked only by the recovery search (see RecoveryConfig)
     std::string lost_reason;
     icp::Result icp;
     Eigen::Isometry3d T_world_camera = Eigen::Isometry3d::Identity();
@@ -53,29 +77,35 @@ struct FrameResult {
 };
 
 class Scanner {
-public:
+  public:
     Scanner(const Intrinsics& K, const ScanConfig& config = {});
 
     /// Runs the whole per-frame loop. The first frame defines the world frame (identity).
     FrameResult process(const Frame& frame);
 
-    [[nodiscard]] const tsdf::Volume& volume() const { return volume_; }
+    /// The map the frames are fused into (config().map says which backend).
+    [[nodiscard]] const Map& map() const { return *map_; }
+    /// The TSDF backend's volume; throws std::logic_error when the backend is not the TSDF.
+    [[nodiscard]] const tsdf::Volume& volume() const;
     [[nodiscard]] const Trajectory& trajectory() const { return trajectory_; }
     [[nodiscard]] const ScanConfig& config() const { return config_; }
 
-private:
+  private:
     /// Why a tracking result is rejected, or empty when it is accepted.
-    [[nodiscard]] std::string reject_reason(const icp::Result& r,
-                                            const Eigen::Isometry3d& T_prev) const;
+    [[nodiscard]] std::string reject_reason(const icp::Result& r, const Eigen::Isometry3d& T_prev,
+                                            double motion_scale) const;
 
     Intrinsics K_;
     ScanConfig config_;
-    tsdf::Volume volume_;
-    Trajectory trajectory_;  ///< poses of tracked frames
-    FramePyramid pyramid_;  ///< the current frame's, reused across frames
-    std::optional<raycast::Prediction> prediction_;
-    Eigen::Isometry3d T_last_ = Eigen::Isometry3d::Identity();      ///< last tracked pose
-    Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();    ///< T_prev⁻¹ T_last
+    std::unique_ptr<Map> map_;
+    Trajectory trajectory_;           ///< poses of tracked frames
+    FramePyramid pyramid_;            ///< the current frame's, reused across frames
+    raycast::Prediction prediction_;  ///< the model the next frame is tracked against
+    bool has_prediction_ = false;
+    Eigen::Isometry3d T_last_ = Eigen::Isometry3d::Identity();  ///< last tracked pose
+    double t_last_ = 0;             ///< timestamp of the last tracked frame
+    Image<float> model_intensity_;  ///< the prediction's luma, for the photometric term
+    Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();  ///< T_prev⁻¹ T_last
     int frames_seen_ = 0;
 };
 

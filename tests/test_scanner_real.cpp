@@ -12,13 +12,14 @@ namespace fs = std::filesystem;
 
 namespace {
 
-double scan_ate(const std::string& name, SequenceOptions so) {
+double scan_ate(const std::string& name, SequenceOptions so,
+                const scanner::ScanConfig& config = {}) {
     const fs::path dir = fs::path(VSCAN_SHARED_DATA) / name;
     const TumSequence seq(dir.string(), so);
     scanner::ScanOptions opt;
     opt.output_dir = (fs::path(VSCAN_BINARY_DIR) / "test_out" / name).string();
     opt.write_map = false;
-    const auto s = scanner::scan_sequence(seq, scanner::ScanConfig{}, opt);
+    const auto s = scanner::scan_sequence(seq, config, opt);
     const auto est = read_trajectory((fs::path(opt.output_dir) / "trajectory.txt").string());
     const auto ate = eval::compute_ate(seq.groundtruth(), est);
     std::printf("%s: %zu frames, %zu lost, %.1f fps, ATE rmse %.4f m over %zu poses\n",
@@ -36,8 +37,9 @@ TEST(RealSequences, RedKitchenFrames0To299) {
     so.camera = "7scenes";
     so.depth_scale = 1000;
     so.max_frames = 300;
-    // Target 2.0 cm (Open3D 0.16's CPU pipeline: 2.5 cm); measured 2.8 cm at this commit. The
-    // bound guards against regressions until the target is met.
+    // Target 2.0 cm (Open3D 0.16's CPU pipeline: 2.5 cm); measured 2.88 cm at this commit
+    // (geometry only: 7-Scenes colour is not registered to its depth, and the photometric term
+    // makes it worse, 3.0 cm). The bound guards against regressions until the target is met.
     EXPECT_LE(scan_ate("sevenscenes_redkitchen", so), 0.035);
 }
 
@@ -46,7 +48,9 @@ TEST(RealSequences, TumFr1RpyPart1) {
         GTEST_SKIP() << "../shared/data/tum_fr1_rpy_part1 not present";
     SequenceOptions so;
     so.camera = "tum-fr1";
-    // Target 3 cm (Open3D loses track: 0.39 m); measured 11.4 cm at this commit with no frame
-    // lost: fast rotation defeats geometry-only tracking. The bound guards against regressions.
-    EXPECT_LE(scan_ate("tum_fr1_rpy_part1", so), 0.15);
+    // Target 3 cm (Open3D loses track: 0.39 m). Geometry alone gives 8.7 cm here (fast
+    // rotation); the photometric term at weight 0.06 brings it to 2.8 cm (docs/BENCHMARKS.md).
+    scanner::ScanConfig config;
+    config.icp.color_weight = 0.06f;
+    EXPECT_LE(scan_ate("tum_fr1_rpy_part1", so, config), 0.03);
 }

@@ -23,7 +23,8 @@ struct ScanArgs {
     std::string intrinsics, camera;
     double depth_scale = 5000.0;
     int first = 0, frames = -1, threads = 0;
-    bool quiet = false, no_map = false;
+    bool quiet = false, no_map = false, no_recovery = false;
+    std::string map = "tsdf";
     scanner::ScanConfig config;
     scanner::ScanOptions options;
 };
@@ -38,8 +39,9 @@ std::atomic<bool> g_stop{false};
 // once, unlinking any output being written so no partial file stays behind.
 extern "C" void on_signal(int) {
     if (!g_stop.exchange(true)) {
-        const char msg[] = "\nvscan: interrupted: finishing the frame and writing outputs "
-                           "(signal again to abort)\n";
+        const char msg[] =
+            "\nvscan: interrupted: finishing the frame and writing outputs "
+            "(signal again to abort)\n";
         (void)!::write(2, msg, sizeof msg - 1);
         return;
     }
@@ -74,6 +76,8 @@ int run_scan(ScanArgs& a) {
     const TumSequence sequence(a.sequence, so);
     a.options.output_dir = a.output;
     a.options.write_map = !a.no_map;
+    a.config.recovery.enabled = !a.no_recovery;
+    a.config.map = scanner::parse_map_kind(a.map);
     a.options.stop = &g_stop;
     struct sigaction sa {};
     sa.sa_handler = on_signal;
@@ -109,8 +113,12 @@ int run_scan(ScanArgs& a) {
     for (int k = 0; k < scanner::kStageCount; ++k)
         std::printf("%s %.1f ms%s", scanner::kStageNames[k], s.mean_ms[k],
                     k + 1 < scanner::kStageCount ? ", " : "\n");
-    std::printf("map         %zu leaves, %.1f MiB; mesh %zu vertices, %zu faces\n", s.map_leaves,
-                s.map_mb, s.mesh_vertices, s.mesh_faces);
+    if (a.config.map == scanner::MapKind::kTsdf)
+        std::printf("map         tsdf, %zu leaves, %.1f MiB; mesh %zu vertices, %zu faces\n",
+                    s.map_leaves, s.map_mb, s.mesh_vertices, s.mesh_faces);
+    else
+        std::printf("map         surfels, %zu surfels, %.1f MiB; mesh %zu vertices, %zu faces\n",
+                    s.map_surfels, s.map_mb, s.mesh_vertices, s.mesh_faces);
     std::printf("peak memory %.0f MiB\n", s.peak_rss_mb);
     if (!sequence.groundtruth().empty()) {
         try {
@@ -123,8 +131,9 @@ int run_scan(ScanArgs& a) {
             std::printf("ATE         not computed: %s\n", e.what());
         }
     }
-    std::printf("outputs     %s/{trajectory.txt, mesh.ply, mesh.glb, map.vdb, report.json}\n",
-                a.output.c_str());
+    std::printf("outputs     %s/{trajectory.txt, mesh.ply, mesh.glb, %s, report.json}\n",
+                a.output.c_str(),
+                a.config.map == scanner::MapKind::kTsdf ? "map.vdb" : "surfels.ply, surfels.glb");
     if (s.interrupted) {
         std::printf("interrupted after %zu of %zu frames; outputs cover the frames done\n",
                     s.per_frame.size() + s.frames_skipped, s.frames);
@@ -140,8 +149,10 @@ Command add_scan_command(CLI::App& app) {
     auto* c = app.add_subcommand("scan", "Track and fuse a TUM-format RGB-D sequence");
     c->footer(
         "Example:\n  vscan scan rgbd_dataset_freiburg1_desk -o out\n"
-        "  vscan scan 7scenes_redkitchen --camera 7scenes --depth-scale 1000 --frames 300 -o out");
-    c->add_option("sequence", a->sequence, "Sequence directory (rgb.txt + depth.txt, or associations.txt)")
+        "  vscan scan 7scenes_redkitchen --camera 7scenes --depth-scale 1000 --frames 300 -o out\n"
+        "  vscan scan synth_default --map surfels -o out_surfels");
+    c->add_option("sequence", a->sequence,
+                  "Sequence directory (rgb.txt + depth.txt, or associations.txt)")
         ->required()
         ->check(CLI::ExistingDirectory);
     c->add_option("-o,--output", a->output, "Output directory (created when missing)")
@@ -150,7 +161,8 @@ Command add_scan_command(CLI::App& app) {
     c->add_option("--camera", a->camera,
                   "Camera preset: " + camera_preset_names() +
                       " (default: detected from the directory name, else tum-fr1)");
-    c->add_option("--depth-scale", a->depth_scale, "Depth units per metre (TUM 5000, 7-Scenes 1000)")
+    c->add_option("--depth-scale", a->depth_scale,
+                  "Depth units per metre (TUM 5000, 7-Scenes 1000)")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
     c->add_option("--voxel", a->config.volume.voxel_size, "Voxel size, metres")
@@ -162,14 +174,32 @@ Command add_scan_command(CLI::App& app) {
     c->add_option("--max-depth", a->config.volume.max_depth, "Ignore depth beyond, metres")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
-    c->add_option("--first", a->first, "First frame to use")->capture_default_str()->check(CLI::NonNegativeNumber);
+    c->add_option("--first", a->first, "First frame to use")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_option("--frames", a->frames, "Number of frames (default: all)");
     c->add_option("--threads", a->threads, "Worker threads (default: all cores)")
         ->check(CLI::NonNegativeNumber);
     c->add_option("--mesh-min-weight", a->options.mesh_min_weight,
                   "Marching cubes skips surface observed fewer times")
         ->capture_default_str();
-    c->add_flag("--no-map", a->no_map, "Do not write map.vdb");
+    c->add_option("--color-weight", a->config.icp.color_weight,
+                  "Weight of the photometric term in tracking (0: geometry only)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--prediction-level", a->config.raycast.level,
+                  "Raycast the model at this pyramid level (0 full resolution, 1 half)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 2));
+    c->add_flag("--no-recovery", a->no_recovery,
+                "Do not retry lost frames with a wider search from the last good pose");
+    c->add_option("--map", a->map,
+                  "Map backend: tsdf (OpenVDB volume) or surfels (point-based fusion, "
+                  "docs/SURFELS.md)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"tsdf", "surfels"}));
+    c->add_flag("--no-map", a->no_map,
+                "Do not write the map's native files (map.vdb, or surfels.ply + surfels.glb)");
     c->add_flag("-q,--quiet", a->quiet, "No progress bar");
     return {c, [a] { return run_scan(*a); }};
 }

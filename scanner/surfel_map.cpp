@@ -1,0 +1,572 @@
+#include "scanner/surfel_map.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <stdexcept>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include "io/file_util.hpp"
+#include "io/mesh_io.hpp"
+
+namespace vscan::scanner {
+namespace {
+
+constexpr uint64_t kEmpty = std::numeric_limits<uint64_t>::max();
+constexpr int32_t kNothing = -1;
+constexpr int32_t kAdd = -2;
+constexpr size_t kGrain = 4096;
+
+/// A z-buffer key: positive float depths order like their bit patterns, so the smallest key is
+/// the nearest surfel, ties broken by the lower slot (deterministic under any thread count).
+uint64_t make_key(float z, uint32_t slot) {
+    return (uint64_t(std::bit_cast<uint32_t>(z)) << 32) | slot;
+}
+uint32_t key_slot(uint64_t key) { return uint32_t(key & 0xffffffffu); }
+float key_depth(uint64_t key) { return std::bit_cast<float>(uint32_t(key >> 32)); }
+
+void atomic_min(uint64_t& target, uint64_t value) {
+    std::atomic_ref<uint64_t> a(target);
+    uint64_t cur = a.load(std::memory_order_relaxed);
+    while (value < cur && !a.compare_exchange_weak(cur, value, std::memory_order_relaxed)) {
+    }
+}
+
+template <class T>
+void resize_image(Image<T>& image, const Intrinsics& K) {
+    image.width = K.width;
+    image.height = K.height;
+    image.data.resize(size_t(K.width) * size_t(K.height));
+}
+
+void fill_empty(std::vector<uint64_t>& buffer, size_t n) {
+    buffer.resize(n);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1 << 14), [&](const auto& r) {
+        std::fill(buffer.begin() + std::ptrdiff_t(r.begin()),
+                  buffer.begin() + std::ptrdiff_t(r.end()), kEmpty);
+    });
+}
+
+/// Keller et al. 2013, eq. 2: measurement confidence from the normalised radial distance.
+float radial_weight(float u, float v, const Intrinsics& K, float sigma) {
+    if (sigma <= 0) return 1.0f;
+    const float du = u - float(K.cx), dv = v - float(K.cy);
+    const float norm2 = float(K.cx * K.cx + K.cy * K.cy);
+    const float gamma2 = (du * du + dv * dv) / norm2;
+    return std::exp(-gamma2 / (2.0f * sigma * sigma));
+}
+
+/// sqrt(2) x the footprint of a pixel on the surface, (z / f) / |cos(viewing angle)| with the
+/// angle clamped (as ElasticFusion): the disks of one frame's surfels overlap, so a later
+/// measurement almost always falls inside one of them (no holes, no duplicate layer).
+float surfel_radius(const Eigen::Vector3f& p_cam, const Eigen::Vector3f& n_cam, float f,
+                    float min_cos) {
+    const float cos_view = std::abs(n_cam.dot(p_cam)) / p_cam.norm();
+    return float(M_SQRT2) * p_cam.z() / f / std::max(cos_view, min_cos);
+}
+
+/// Axial depth noise of a Kinect-type sensor at depth z (Nguyen, Izadi, Lovell, 3DIMPVT 2012,
+/// eq. 8, at small angles): the gates widen with it, or far surfaces would be duplicated.
+float axial_sigma(float z) { return 0.0012f + 0.0019f * (z - 0.4f) * (z - 0.4f); }
+
+}  // namespace
+
+void SurfelArrays::resize(size_t n) {
+    position.resize(n);
+    normal.resize(n);
+    radius.resize(n);
+    confidence.resize(n);
+    color.resize(n);
+    created.resize(n);
+    last_seen.resize(n);
+}
+
+size_t SurfelArrays::memory_bytes() const {
+    return position.capacity() * sizeof(Eigen::Vector3f) +
+           normal.capacity() * sizeof(Eigen::Vector3f) + radius.capacity() * sizeof(float) +
+           confidence.capacity() * sizeof(float) + color.capacity() * sizeof(Rgb8) +
+           created.capacity() * sizeof(int32_t) + last_seen.capacity() * sizeof(int32_t);
+}
+
+SurfelMap::SurfelMap(const SurfelConfig& config, const tsdf::VolumeConfig& mesh_volume)
+    : config_(config), mesh_volume_(mesh_volume) {
+    if (!(config.max_distance > 0) || !(config.stable_confidence > 0) ||
+        !(config.max_confidence >= config.stable_confidence) || config.unstable_window < 0 ||
+        !(config.min_cos_view > 0 && config.min_cos_view <= 1) || config.mesh_views < 1)
+        throw std::invalid_argument(
+            "SurfelConfig: need max_distance > 0, 0 < stable_confidence <= max_confidence, "
+            "unstable_window >= 0, min_cos_view in (0, 1], mesh_views >= 1");
+}
+
+float SurfelMap::stable_threshold() const {
+    return std::min(config_.stable_confidence, 0.5f * float(std::max(time_, 1)));
+}
+
+size_t SurfelMap::stable_count() const {
+    const float c = config_.stable_confidence;
+    return tbb::parallel_reduce(
+        tbb::blocked_range<size_t>(0, s_.size(), kGrain), size_t(0),
+        [&](const auto& r, size_t n) {
+            for (size_t i = r.begin(); i != r.end(); ++i) n += s_.confidence[i] >= c;
+            return n;
+        },
+        std::plus<>());
+}
+
+size_t SurfelMap::add_surfel(const Eigen::Vector3f& position, const Eigen::Vector3f& normal,
+                             float radius, float confidence, const Rgb8& color) {
+    if (!(confidence > 0)) throw std::invalid_argument("add_surfel: confidence must be > 0");
+    size_t i;
+    if (!free_.empty()) {
+        i = free_.back();
+        free_.pop_back();
+    } else {
+        i = s_.size();
+        s_.resize(i + 1);
+    }
+    s_.position[i] = position;
+    s_.normal[i] = normal.normalized();
+    s_.radius[i] = radius;
+    s_.confidence[i] = confidence;
+    s_.color[i] = color;
+    s_.created[i] = s_.last_seen[i] = time_;
+    return i;
+}
+
+void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid, const Intrinsics& K,
+                          const Eigen::Isometry3d& T_world_camera) {
+    if (pyramid.levels.empty()) throw std::invalid_argument("SurfelMap::integrate: empty pyramid");
+    const PyramidLevel& L = pyramid.levels[0];
+    if (L.vertices.width != K.width || L.vertices.height != K.height)
+        throw std::invalid_argument("SurfelMap::integrate: pyramid level 0 is " +
+                                    std::to_string(L.vertices.width) + "x" +
+                                    std::to_string(L.vertices.height) + ", camera " +
+                                    std::to_string(K.width) + "x" + std::to_string(K.height));
+    const bool has_color = frame.color.width == K.width && frame.color.height == K.height;
+    ++time_;
+    poses_.push_back(T_world_camera);
+    K_last_ = K;
+    last_ = {};
+
+    const int W = K.width, H = K.height;
+    const size_t npix = size_t(W) * size_t(H);
+    const Eigen::Isometry3f T_wc = T_world_camera.cast<float>();
+    const Eigen::Isometry3f T_cw = T_wc.inverse();
+    const Eigen::Matrix3f R_wc = T_wc.linear();
+    const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
+    const float f = 0.5f * (fx + fy);
+    const float cos_normal = std::cos(config_.max_normal_angle_deg * float(M_PI) / 180.0f);
+    const float max_d = config_.max_distance;
+    const float stable = config_.stable_confidence;
+    const DepthImage& D = L.depth;
+
+    // 1. Removal, and the association index map (Keller sec. 4.1-4.3). Per surfel: unstable
+    // past the window -> removed; in front of the measured surface at its pixel and all 8
+    // neighbours (free space) -> removed; else, when facing the camera, its centre's pixel
+    // keeps the nearest surfel.
+    fill_empty(index_, npix);
+    for (auto& v : removed_) v.clear();
+    std::atomic<size_t> n_unstable{0}, n_free{0};
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, s_.size(), kGrain), [&](const auto& r) {
+        auto& removed = removed_.local();
+        size_t unstable_here = 0, free_here = 0;
+        for (size_t i = r.begin(); i != r.end(); ++i) {
+            float& c = s_.confidence[i];
+            if (c <= 0) continue;
+            if (c < stable && time_ - s_.created[i] > config_.unstable_window) {
+                c = 0;
+                removed.push_back(uint32_t(i));
+                ++unstable_here;
+                continue;
+            }
+            const Eigen::Vector3f p = T_cw * s_.position[i];
+            if (p.z() < config_.min_depth) continue;
+            const int u = int(std::lround(fx * p.x() / p.z() + cx));
+            const int v = int(std::lround(fy * p.y() / p.z() + cy));
+            if (u < 0 || v < 0 || u >= W || v >= H) continue;
+            const float dz = D(u, v);
+            const float margin = config_.free_space_margin + 3.0f * axial_sigma(p.z());
+            if (dz > 0 && dz > p.z() + margin) {
+                float dmin = dz;
+                for (int y = std::max(v - 1, 0); y <= std::min(v + 1, H - 1); ++y)
+                    for (int x = std::max(u - 1, 0); x <= std::min(u + 1, W - 1); ++x)
+                        if (D(x, y) > 0) dmin = std::min(dmin, D(x, y));
+                if (dmin > p.z() + margin) {
+                    c = 0;
+                    removed.push_back(uint32_t(i));
+                    ++free_here;
+                    continue;
+                }
+            }
+            const Eigen::Vector3f n = R_wc.transpose() * s_.normal[i];
+            if (n.dot(p) >= 0) continue;  // seen from behind: not this view's surface
+            atomic_min(index_[size_t(v) * W + u], make_key(p.z(), uint32_t(i)));
+        }
+        n_unstable += unstable_here;
+        n_free += free_here;
+    });
+    last_.removed_unstable = n_unstable;
+    last_.removed_free_space = n_free;
+    {
+        const size_t before = free_.size();
+        for (auto& v : removed_) free_.insert(free_.end(), v.begin(), v.end());
+        // Sorted, so slot reuse does not depend on the thread schedule.
+        std::sort(free_.begin() + std::ptrdiff_t(before), free_.end(), std::greater<>());
+    }
+
+    // The index map's surfels, gathered into pixel order once: the association reads each
+    // 9 times, and from here its reads are sequential instead of scattered over the map.
+    cache_.resize(npix);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, npix, 1 << 13), [&](const auto& r) {
+        for (size_t k = r.begin(); k != r.end(); ++k) {
+            const uint64_t key = index_[k];
+            if (key == kEmpty) continue;
+            const uint32_t j = key_slot(key);
+            cache_[k] = {s_.position[j], s_.normal[j], s_.radius[j]};
+        }
+    });
+
+    // 2. Association, reading only. A valid measurement's candidates are the surfels held by
+    // its 3x3 neighbourhood of the index map that lie close along their normal (max_distance
+    // + 3 sigma of the depth noise), face the same way, and hold it inside their disk (lateral
+    // distance < radius). The laterally nearest is its surfel; with none it is added.
+    action_.resize(npix);
+    tbb::parallel_for(tbb::blocked_range<int>(0, H, 4), [&](const tbb::blocked_range<int>& rows) {
+        for (int v = rows.begin(); v != rows.end(); ++v) {
+            for (int u = 0; u < W; ++u) {
+                const size_t pix = size_t(v) * W + u;
+                action_[pix] = kNothing;
+                const Eigen::Vector3f& pc = L.vertices(u, v);
+                const Eigen::Vector3f& nc = L.normals(u, v);
+                if (!valid(pc) || !valid(nc) || pc.z() < config_.min_depth ||
+                    pc.z() > config_.max_depth)
+                    continue;
+                const Eigen::Vector3f p = T_wc * pc;
+                const Eigen::Vector3f n = R_wc * nc;
+                const float gate = max_d + 3.0f * axial_sigma(pc.z());
+                float best_lateral2 = std::numeric_limits<float>::infinity();
+                int32_t best = kAdd;
+                for (int y = std::max(v - 1, 0); y <= std::min(v + 1, H - 1); ++y) {
+                    for (int x = std::max(u - 1, 0); x <= std::min(u + 1, W - 1); ++x) {
+                        const uint64_t key = index_[size_t(y) * W + x];
+                        if (key == kEmpty) continue;
+                        const uint32_t j = key_slot(key);
+                        const CachedSurfel& c = cache_[size_t(y) * W + x];
+                        const Eigen::Vector3f d = p - c.position;
+                        const float along = c.normal.dot(d);
+                        const float lateral2 = d.squaredNorm() - along * along;
+                        const float r = c.radius;
+                        // Normals only need to face the same way for coverage (noisy
+                        // normals of a far surface must not duplicate it); the update
+                        // below also needs the normal gate.
+                        if (std::abs(along) < gate && lateral2 < r * r &&
+                            lateral2 < best_lateral2 && c.normal.dot(n) > 0) {
+                            best_lateral2 = lateral2;
+                            best = int32_t(j);
+                        }
+                    }
+                }
+                action_[pix] = best;
+            }
+        }
+    });
+
+    // 3. Update (Keller eq. 5-6, with the frame's measurements of a surfel summed): p <- (c p +
+    // sum a_k p_k) / (c + sum a_k), the same for the normal (renormalised) and colour,
+    // c <- c + sum a_k; the radius shrinks to the finest measurement's. A surfel's measurements
+    // are the pixels that chose it, all within the 3x3 window around its index pixel, so each
+    // surfel is updated from its own index pixel: no conflicts, no atomics, deterministic.
+    std::atomic<size_t> n_updated{0};
+    tbb::parallel_for(tbb::blocked_range<int>(0, H, 4), [&](const tbb::blocked_range<int>& rows) {
+        size_t here = 0;
+        for (int v = rows.begin(); v != rows.end(); ++v) {
+            for (int u = 0; u < W; ++u) {
+                const uint64_t key = index_[size_t(v) * W + u];
+                if (key == kEmpty) continue;
+                const uint32_t i = key_slot(key);
+                float wsum = 0, rmin = s_.radius[i];
+                Eigen::Vector3f psum = Eigen::Vector3f::Zero(), nsum = Eigen::Vector3f::Zero(),
+                                csum = Eigen::Vector3f::Zero();
+                for (int y = std::max(v - 1, 0); y <= std::min(v + 1, H - 1); ++y) {
+                    for (int x = std::max(u - 1, 0); x <= std::min(u + 1, W - 1); ++x) {
+                        if (action_[size_t(y) * W + x] != int32_t(i)) continue;
+                        const Eigen::Vector3f& pc = L.vertices(x, y);
+                        const Eigen::Vector3f& nc = L.normals(x, y);
+                        const Eigen::Vector3f n = R_wc * nc;
+                        if (s_.normal[i].dot(n) <= cos_normal) continue;
+                        const float w = radial_weight(float(x), float(y), K, config_.radial_sigma);
+                        wsum += w;
+                        psum += w * (T_wc * pc);
+                        nsum += w * n;
+                        if (has_color) csum += w * frame.color(x, y).cast<float>();
+                        rmin = std::min(rmin, surfel_radius(pc, nc, f, config_.min_cos_view));
+                    }
+                }
+                if (wsum <= 0) continue;
+                const float c = s_.confidence[i];
+                const float inv = 1.0f / (c + wsum);
+                s_.position[i] = (c * s_.position[i] + psum) * inv;
+                s_.normal[i] = (c * s_.normal[i] + nsum).normalized();
+                if (has_color) {
+                    const Eigen::Vector3f col = (c * s_.color[i].cast<float>() + csum) * inv;
+                    s_.color[i] = (col.array() + 0.5f).min(255.0f).cast<uint8_t>();
+                }
+                s_.radius[i] = rmin;
+                s_.confidence[i] = std::min(c + wsum, config_.max_confidence);
+                s_.last_seen[i] = time_;
+                ++here;
+            }
+        }
+        n_updated += here;
+    });
+    last_.updated = n_updated;
+
+    // 4. Addition: the unmatched, uncovered measurements become surfels, into free slots
+    // first. The pixel list is gathered in order, so slots do not depend on the schedule.
+    add_pixels_.clear();
+    for (size_t pix = 0; pix < npix; ++pix)
+        if (action_[pix] == kAdd) add_pixels_.push_back(uint32_t(pix));
+    const size_t n_add = add_pixels_.size();
+    const size_t reuse = std::min(n_add, free_.size());
+    const size_t first_new = s_.size();
+    if (n_add > reuse) s_.resize(first_new + (n_add - reuse));
+    const size_t free_end = free_.size();
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n_add, 1024), [&](const auto& r) {
+        for (size_t k = r.begin(); k != r.end(); ++k) {
+            const size_t i = k < reuse ? free_[free_end - 1 - k] : first_new + (k - reuse);
+            const uint32_t pix = add_pixels_[k];
+            const int u = int(pix % uint32_t(W)), v = int(pix / uint32_t(W));
+            const Eigen::Vector3f& pc = L.vertices(u, v);
+            const Eigen::Vector3f& nc = L.normals(u, v);
+            s_.position[i] = T_wc * pc;
+            s_.normal[i] = R_wc * nc;
+            s_.radius[i] = surfel_radius(pc, nc, f, config_.min_cos_view);
+            s_.confidence[i] = radial_weight(float(u), float(v), K, config_.radial_sigma);
+            s_.color[i] = has_color ? frame.color(u, v) : Rgb8(200, 200, 200);
+            s_.created[i] = s_.last_seen[i] = time_;
+        }
+    });
+    free_.resize(free_end - reuse);
+    last_.added = n_add;
+}
+
+void SurfelMap::splat(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera, float threshold,
+                      float radius_scale, std::vector<uint64_t>& zbuf,
+                      std::vector<uint64_t>& pick) const {
+    const int W = K.width, H = K.height;
+    fill_empty(zbuf, size_t(W) * size_t(H));
+    fill_empty(pick, size_t(W) * size_t(H));
+    const Eigen::Isometry3f T_cw = T_world_camera.cast<float>().inverse();
+    const Eigen::Matrix3f R_cw = T_cw.linear();
+    const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
+    const float zmin = config_.min_depth, zmax = config_.max_depth + config_.max_distance;
+    // Surface splatting (Keller sec. 3: surfels rendered as disks): each stable surfel in the
+    // frustum covers the pixels whose ray meets its disk. fn(pixel, depth, lateral^2 / r^2,
+    // slot) is called for every such hit.
+    auto for_each_hit = [&](auto&& fn) {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, s_.size(), kGrain), [&](const auto& r) {
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+                if (s_.confidence[i] < threshold) continue;  // also skips free slots (0)
+                const Eigen::Vector3f p = T_cw * s_.position[i];
+                if (p.z() < zmin || p.z() > zmax) continue;
+                const Eigen::Vector3f n = R_cw * s_.normal[i];
+                const float np = n.dot(p);
+                if (np >= 0) continue;  // back face
+                const float rad = radius_scale * s_.radius[i], inv_r2 = 1.0f / (rad * rad);
+                // The disk's extent along the image axes: r sqrt(1 - n_x^2) and r sqrt(1 - n_y^2)
+                // (a tilted disk is narrow across its tilt), 10 % added for perspective.
+                const float u0 = fx * p.x() / p.z() + cx, v0 = fy * p.y() / p.z() + cy;
+                const float ex = std::sqrt(std::max(1.0f - n.x() * n.x(), 0.0f));
+                const float ey = std::sqrt(std::max(1.0f - n.y() * n.y(), 0.0f));
+                const float ru = std::min(1.1f * fx * rad * ex / p.z(), 8.0f);
+                const float rv = std::min(1.1f * fy * rad * ey / p.z(), 8.0f);
+                const int ua = std::max(int(std::ceil(u0 - ru)), 0),
+                          ub = std::min(int(std::floor(u0 + ru)), W - 1);
+                const int va = std::max(int(std::ceil(v0 - rv)), 0),
+                          vb = std::min(int(std::floor(v0 + rv)), H - 1);
+                for (int y = va; y <= vb; ++y) {
+                    const float dy = (float(y) - cy) / fy;
+                    for (int x = ua; x <= ub; ++x) {
+                        // The ray (dx, dy, 1) meets the surfel's plane n . q = n . p at depth z.
+                        const Eigen::Vector3f d((float(x) - cx) / fx, dy, 1.0f);
+                        const float nd = n.dot(d);
+                        if (nd >= -1e-3f) continue;  // grazing: no stable intersection
+                        const float z = np / nd;
+                        const float lateral2 = (d * z - p).squaredNorm() * inv_r2;
+                        if (lateral2 > 1.0f) continue;
+                        fn(size_t(y) * W + x, z, lateral2, uint32_t(i));
+                    }
+                }
+            }
+        });
+    };
+    // Pass 1: the nearest hit per pixel. Pass 2: of the hits within the noise band behind it,
+    // the surfel whose centre is nearest the ray. Taking the nearest hit itself would pick,
+    // of the several overlapping disks per pixel, the one that noise or tilt puts in front:
+    // a bias towards the camera that measurably degraded tracking (docs/SURFELS.md).
+    for_each_hit(
+        [&](size_t pix, float z, float, uint32_t i) { atomic_min(zbuf[pix], make_key(z, i)); });
+    for_each_hit([&](size_t pix, float z, float lateral2, uint32_t i) {
+        const float front = key_depth(zbuf[pix]);
+        if (z <= front + config_.max_distance + 3.0f * axial_sigma(front))
+            atomic_min(pick[pix], make_key(lateral2, i));
+    });
+}
+
+float SurfelMap::hit_depth(uint32_t slot, const Intrinsics& K, const Eigen::Isometry3f& T_cw, int u,
+                           int v) const {
+    const Eigen::Vector3f p = T_cw * s_.position[slot];
+    const Eigen::Vector3f n = T_cw.linear() * s_.normal[slot];
+    const Eigen::Vector3f d(float((u - K.cx) / K.fx), float((v - K.cy) / K.fy), 1.0f);
+    return n.dot(p) / n.dot(d);
+}
+
+void SurfelMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
+                        raycast::Prediction& out) {
+    splat(K, T_world_camera, stable_threshold(), config_.predict_radius_scale, zbuf_, pick_);
+    out.K = K;
+    out.T_world_camera = T_world_camera;
+    resize_image(out.vertices, K);
+    resize_image(out.normals, K);
+    resize_image(out.color, K);
+    resize_image(out.depth, K);
+    const Eigen::Isometry3f T_wc = T_world_camera.cast<float>();
+    const Eigen::Isometry3f T_cw = T_wc.inverse();
+    const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
+    const int W = K.width;
+    tbb::parallel_for(
+        tbb::blocked_range<int>(0, K.height, 8), [&](const tbb::blocked_range<int>& rows) {
+            for (int v = rows.begin(); v != rows.end(); ++v) {
+                for (int u = 0; u < W; ++u) {
+                    const uint64_t key = pick_[size_t(v) * W + u];
+                    if (key == kEmpty) {
+                        out.vertices(u, v) = invalid_point();
+                        out.normals(u, v) = invalid_point();
+                        out.color(u, v) = Rgb8(0, 0, 0);
+                        out.depth(u, v) = 0;
+                        continue;
+                    }
+                    const uint32_t i = key_slot(key);
+                    const float z = hit_depth(i, K, T_cw, u, v);
+                    const Eigen::Vector3f q((float(u) - cx) / fx * z, (float(v) - cy) / fy * z, z);
+                    out.vertices(u, v) = T_wc * q;
+                    out.normals(u, v) = s_.normal[i];
+                    out.color(u, v) = s_.color[i];
+                    out.depth(u, v) = z;
+                }
+            }
+        });
+}
+
+void SurfelMap::render(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
+                       DepthImage& depth, ColorImage* color) const {
+    std::vector<uint64_t> zbuf, pick;
+    splat(K, T_world_camera, config_.stable_confidence, 1.0f, zbuf, pick);
+    resize_image(depth, K);
+    if (color) resize_image(*color, K);
+    const Eigen::Isometry3f T_cw = T_world_camera.cast<float>().inverse();
+    const int W = K.width;
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, pick.size(), 1 << 14), [&](const auto& r) {
+        for (size_t k = r.begin(); k != r.end(); ++k) {
+            const bool hit = pick[k] != kEmpty;
+            const uint32_t i = key_slot(pick[k]);
+            depth.data[k] = hit ? hit_depth(i, K, T_cw, int(k % W), int(k / W)) : 0.0f;
+            if (color) color->data[k] = hit ? s_.color[i] : Rgb8(0, 0, 0);
+        }
+    });
+}
+
+tsdf::Volume SurfelMap::fuse_into_volume() const {
+    tsdf::Volume volume(mesh_volume_);
+    if (poses_.empty()) return volume;
+    // Rendered views at evenly spaced fused poses: the surfels seen as the camera saw them, so
+    // the TSDF's projective integration sees the surface from the sides it was scanned from.
+    const size_t views = std::min(poses_.size(), size_t(config_.mesh_views));
+    DepthImage depth;
+    ColorImage color;
+    for (size_t k = 0; k < views; ++k) {
+        const size_t idx = views == 1 ? 0 : k * (poses_.size() - 1) / (views - 1);
+        render(K_last_, poses_[idx], depth, &color);
+        volume.integrate(depth, color, K_last_, poses_[idx]);
+    }
+    return volume;
+}
+
+namespace {
+
+void write_surfel_ply(const std::string& path, const SurfelArrays& s, float min_confidence,
+                      size_t count) {
+    std::ofstream out(path, std::ios::binary);
+    if (!out) throw std::runtime_error("cannot write " + path);
+    out << "ply\nformat binary_little_endian 1.0\ncomment vscan surfel map\n"
+        << "element vertex " << count << "\n"
+        << "property float x\nproperty float y\nproperty float z\n"
+        << "property float nx\nproperty float ny\nproperty float nz\n"
+        << "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+        << "property float radius\nproperty float confidence\nend_header\n";
+    static_assert(std::endian::native == std::endian::little, "PLY writer assumes little endian");
+    std::vector<char> buf;
+    buf.reserve(count * 35);
+    auto put = [&](const void* p, size_t n) {
+        const char* c = static_cast<const char*>(p);
+        buf.insert(buf.end(), c, c + n);
+    };
+    for (size_t i = 0; i < s.size(); ++i) {
+        if (s.confidence[i] < min_confidence || s.confidence[i] <= 0) continue;
+        put(s.position[i].data(), 12);
+        put(s.normal[i].data(), 12);
+        put(s.color[i].data(), 3);
+        put(&s.radius[i], 4);
+        put(&s.confidence[i], 4);
+    }
+    out.write(buf.data(), std::streamsize(buf.size()));
+    if (!out) throw std::runtime_error("failed writing " + path);
+}
+
+}  // namespace
+
+MapExportResult SurfelMap::export_to(const MapExportOptions& options) const {
+    const std::filesystem::path dir(options.output_dir);
+    MapExportResult r;
+    if (options.write_map) {
+        const float c = config_.stable_confidence;
+        const size_t n = stable_count();
+        write_atomically((dir / "surfels.ply").string(),
+                         [&](const std::string& tmp) { write_surfel_ply(tmp, s_, c, n); });
+        TriMesh points;
+        for (size_t i = 0; i < s_.size(); ++i) {
+            if (s_.confidence[i] < c) continue;
+            const auto& p = s_.position[i];
+            const auto& nn = s_.normal[i];
+            const auto h = points.add_vertex({p.x(), p.y(), p.z()});
+            points.set_normal(h, {nn.x(), nn.y(), nn.z()});
+            points.set_color(h, {s_.color[i].x(), s_.color[i].y(), s_.color[i].z()});
+        }
+        write_glb((dir / "surfels.glb").string(), points);  // no faces: glTF POINTS
+        r.files.insert(r.files.end(), {"surfels.ply", "surfels.glb"});
+    }
+    if (options.write_mesh) {
+        const TriMesh mesh = fuse_into_volume().extract_mesh(options.mesh_min_weight);
+        r.mesh_vertices = mesh.n_vertices();
+        r.mesh_faces = mesh.n_faces();
+        write_ply((dir / "mesh.ply").string(), mesh);
+        write_glb((dir / "mesh.glb").string(), mesh);
+        r.files.insert(r.files.end(), {"mesh.ply", "mesh.glb"});
+    }
+    return r;
+}
+
+MapStatistics SurfelMap::statistics() const {
+    return {"surfels", "surfels", live_count(),
+            s_.memory_bytes() + free_.capacity() * sizeof(uint32_t)};
+}
+
+}  // namespace vscan::scanner

@@ -1,0 +1,62 @@
+#include "scanner/tsdf_map.hpp"
+
+#include <filesystem>
+#include <stdexcept>
+
+#include "io/file_util.hpp"
+#include "io/mesh_io.hpp"
+
+namespace vscan::scanner {
+
+const char* map_kind_name(MapKind kind) { return kind == MapKind::kTsdf ? "tsdf" : "surfels"; }
+
+MapKind parse_map_kind(const std::string& name) {
+    if (name == "tsdf") return MapKind::kTsdf;
+    if (name == "surfels") return MapKind::kSurfels;
+    throw std::invalid_argument("map backend must be tsdf or surfels, got '" + name + "'");
+}
+
+TsdfMap::TsdfMap(const tsdf::VolumeConfig& volume, const raycast::RaycastConfig& raycast)
+    : volume_(volume), raycast_(raycast) {}
+
+void TsdfMap::integrate(const Frame& frame, const FramePyramid& /*pyramid*/, const Intrinsics& K,
+                        const Eigen::Isometry3d& T_world_camera) {
+    // The raw depth: projective TSDF integration does its own averaging over frames.
+    volume_.integrate(frame.depth, frame.color, K, T_world_camera);
+}
+
+void TsdfMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
+                      raycast::Prediction& out) {
+    // In place: each pixel starts its ray from its own previous depth, and the images are
+    // reused rather than allocated every frame.
+    if (out.depth.empty()) {
+        out = raycast::raycast(volume_, K, T_world_camera, raycast_);
+    } else {
+        raycast::raycast_into(volume_, K, T_world_camera, raycast_, &out, out);
+    }
+}
+
+MapExportResult TsdfMap::export_to(const MapExportOptions& options) const {
+    const std::filesystem::path out(options.output_dir);
+    MapExportResult r;
+    if (options.write_mesh) {
+        const TriMesh mesh = volume_.extract_mesh(options.mesh_min_weight);
+        r.mesh_vertices = mesh.n_vertices();
+        r.mesh_faces = mesh.n_faces();
+        write_ply((out / "mesh.ply").string(), mesh);
+        write_glb((out / "mesh.glb").string(), mesh);
+        r.files.insert(r.files.end(), {"mesh.ply", "mesh.glb"});
+    }
+    if (options.write_map) {
+        write_atomically((out / "map.vdb").string(),
+                         [&](const std::string& tmp) { volume_.save(tmp); });
+        r.files.push_back("map.vdb");
+    }
+    return r;
+}
+
+MapStatistics TsdfMap::statistics() const {
+    return {"tsdf", "leaves", volume_.leaf_count(), volume_.memory_bytes()};
+}
+
+}  // namespace vscan::scanner

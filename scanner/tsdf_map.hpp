@@ -1,0 +1,32 @@
+#pragma once
+/// @brief The TSDF backend: KinectFusion's volume (tsdf::Volume on OpenVDB) behind the map
+/// interface, predicted by raycasting (raycast::raycast_into).
+#include "raycast/tsdf_raycast.hpp"
+#include "scanner/map.hpp"
+#include "tsdf/volume.hpp"
+
+namespace vscan::scanner {
+
+/// @brief tsdf::Volume as a map: integrate() is projective TSDF integration of the raw depth
+/// and colour, predict() raycasts in place (each pixel starts from its previous depth), export
+/// writes mesh.ply / mesh.glb (marching cubes) and map.vdb.
+class TsdfMap final : public Map {
+  public:
+    TsdfMap(const tsdf::VolumeConfig& volume, const raycast::RaycastConfig& raycast);
+
+    [[nodiscard]] MapKind kind() const override { return MapKind::kTsdf; }
+    void integrate(const Frame& frame, const FramePyramid& pyramid, const Intrinsics& K,
+                   const Eigen::Isometry3d& T_world_camera) override;
+    void predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
+                 raycast::Prediction& out) override;
+    MapExportResult export_to(const MapExportOptions& options) const override;
+    [[nodiscard]] MapStatistics statistics() const override;
+
+    [[nodiscard]] const tsdf::Volume& volume() const { return volume_; }
+
+  private:
+    tsdf::Volume volume_;
+    raycast::RaycastConfig raycast_;
+};
+
+}  // namespace vscan::scanner
