@@ -24,3 +24,8 @@ foreach(src ${VSCAN_TEST_SOURCES})
     VSCAN_BINARY_DIR="${CMAKE_BINARY_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 1200)
 endforeach()
+
+# The 2D registration test compares the sparse Lucas-Kanade tracker with OpenCV's
+# calcOpticalFlowPyrLK on real frames.
+find_package(OpenCV REQUIRED COMPONENTS core video)
+target_link_libraries(test_icp_flow PRIVATE ${OpenCV_LIBS})

@@ -2,6 +2,9 @@
 // flow fields, a real TUM frame warped by a known affine motion, the Middlebury formats.
 #include <gtest/gtest.h>
 
+#include <opencv2/core.hpp>
+#include <opencv2/video/tracking.hpp>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -348,6 +351,32 @@ TEST(Flow, RealFrameMovedByKnownMotion) {
     ASSERT_GT(errors.size(), points.size() * 3 / 4);
     std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
     EXPECT_LT(errors[errors.size() / 2], 0.1);
+
+    // The same grid through OpenCV's pyramidal LK (Bouguet's implementation, 21x21 window,
+    // 3 levels, on the 8-bit images): ours must be at least as close to the known motion.
+    cv::Mat I8(h, w, CV_8U), J8(h, w, CV_8U);
+    for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x) {
+            I8.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(255.0f * I(x, y));
+            J8.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(255.0f * J(x, y));
+        }
+    std::vector<cv::Point2f> cv_points, cv_found;
+    for (const auto& p : points) cv_points.emplace_back(p.x(), p.y());
+    std::vector<uint8_t> status;
+    std::vector<float> cv_error;
+    cv::calcOpticalFlowPyrLK(I8, J8, cv_points, cv_found, status, cv_error, cv::Size(21, 21), 3);
+    std::vector<double> cv_errors;
+    for (size_t i = 0; i < points.size(); ++i)
+        if (status[i])
+            cv_errors.push_back(
+                (Eigen::Vector2d(cv_found[i].x, cv_found[i].y) - A * points[i].cast<double>())
+                    .norm());
+    ASSERT_GT(cv_errors.size(), points.size() * 3 / 4);
+    std::nth_element(cv_errors.begin(), cv_errors.begin() + cv_errors.size() / 2, cv_errors.end());
+    std::printf("sparse LK median error: vscan %.3f px (%zu found), OpenCV %.3f px (%zu found)\n",
+                errors[errors.size() / 2], errors.size(), cv_errors[cv_errors.size() / 2],
+                cv_errors.size());
+    EXPECT_LE(errors[errors.size() / 2], cv_errors[cv_errors.size() / 2] + 0.02);
 }
 
 }  // namespace
