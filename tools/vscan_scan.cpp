@@ -157,7 +157,7 @@ Command add_scan_command(CLI::App& app) {
         ->check(CLI::ExistingDirectory);
     c->add_option("-o,--output", a->output, "Output directory (created when missing)")
         ->capture_default_str();
-    c->add_option("--intrinsics", a->intrinsics, "fx,fy,cx,cy (overrides --camera)");
+    c->add_option("--intrinsics", a->intrinsics, "fx,fy,cx,cy[,width,height] (overrides --camera)");
     c->add_option("--camera", a->camera,
                   "Camera preset: " + camera_preset_names() +
                       " (default: detected from the directory name, else tum-fr1)");
