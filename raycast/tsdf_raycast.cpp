@@ -95,13 +95,6 @@ RangeTiles project_leaves(const tsdf::Volume& volume, const Intrinsics& K,
     return tiles;
 }
 
-template <class T>
-void resize(Image<T>& image, const Intrinsics& K) {
-    image.width = K.width;
-    image.height = K.height;
-    image.data.resize(size_t(K.width) * size_t(K.height));
-}
-
 enum class March { kHit, kMiss, kInside };
 
 /// One ray o + t * dir in index space, t = camera depth. Returns the refined crossing in t_hit.
@@ -278,12 +271,7 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
     // Checked before `out` changes: it may be *previous.
     const bool use_previous =
         previous && previous->depth.width == K.width && previous->depth.height == K.height;
-    out.K = K;
-    out.T_world_camera = T_world_camera;
-    resize(out.vertices, K);
-    resize(out.normals, K);
-    resize(out.color, K);
-    resize(out.depth, K);
+    out.reset(K, T_world_camera);
     if (!K.is_valid() || volume.tsdf->tree().empty()) {
         std::fill(out.vertices.data.begin(), out.vertices.data.end(), invalid_point());
         std::fill(out.normals.data.begin(), out.normals.data.end(), invalid_point());

@@ -17,6 +17,23 @@ struct Prediction {
     PointMap normals;   ///< world frame, unit, pointing towards the camera
     ColorImage color;
     Image<float> depth;  ///< camera-frame z of the hit, 0 where none (the range estimate)
+
+    /// Sets the camera and sizes the four images to K (keeping their memory where the size is
+    /// unchanged); pixel contents are left as they were, for the producer to overwrite.
+    void reset(const Intrinsics& camera, const Eigen::Isometry3d& pose) {
+        K = camera;
+        T_world_camera = pose;
+        const size_t n = size_t(camera.width) * size_t(camera.height);
+        for (auto* image : {&vertices, &normals}) {
+            image->width = camera.width;
+            image->height = camera.height;
+            image->data.resize(n);
+        }
+        color.width = depth.width = camera.width;
+        color.height = depth.height = camera.height;
+        color.data.resize(n);
+        depth.data.resize(n);
+    }
 };
 
 struct RaycastConfig {

@@ -432,12 +432,7 @@ float SurfelMap::hit_depth(uint32_t slot, const Intrinsics& K, const Eigen::Isom
 void SurfelMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
                         raycast::Prediction& out) {
     splat(K, T_world_camera, stable_threshold(), config_.predict_radius_scale, zbuf_, pick_);
-    out.K = K;
-    out.T_world_camera = T_world_camera;
-    resize_image(out.vertices, K);
-    resize_image(out.normals, K);
-    resize_image(out.color, K);
-    resize_image(out.depth, K);
+    out.reset(K, T_world_camera);
     const Eigen::Isometry3f T_wc = T_world_camera.cast<float>();
     const Eigen::Isometry3f T_cw = T_wc.inverse();
     const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
