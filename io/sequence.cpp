@@ -364,11 +364,13 @@ struct Prefetcher::State {
     bool stopping = false;
     bool finished = false;
     std::thread worker;
+    size_t first;
 
-    State(const TumSequence& s, size_t depth) : sequence(s), capacity(std::max<size_t>(1, depth)) {}
+    State(const TumSequence& s, size_t depth, size_t start)
+        : sequence(s), capacity(std::max<size_t>(1, depth)), first(start) {}
 
     void run() {
-        for (size_t i = 0; i < sequence.size(); ++i) {
+        for (size_t i = first; i < sequence.size(); ++i) {
             {
                 std::unique_lock lock(mutex);
                 not_full.wait(lock, [&] { return stopping || queue.size() < capacity; });
@@ -395,8 +397,8 @@ struct Prefetcher::State {
     }
 };
 
-Prefetcher::Prefetcher(const TumSequence& sequence, size_t queue_depth)
-    : state_(std::make_unique<State>(sequence, queue_depth)) {
+Prefetcher::Prefetcher(const TumSequence& sequence, size_t queue_depth, size_t first)
+    : state_(std::make_unique<State>(sequence, queue_depth, first)) {
     state_->worker = std::thread([s = state_.get()] { s->run(); });
 }
 

@@ -101,7 +101,8 @@ class Prefetcher {
         size_t index = 0;
         std::string error;  ///< why decoding failed
     };
-    Prefetcher(const TumSequence& sequence, size_t queue_depth = 4);
+    /// Decodes frames first, first + 1, ... of the sequence (first > 0: a resumed scan).
+    Prefetcher(const TumSequence& sequence, size_t queue_depth = 4, size_t first = 0);
     ~Prefetcher();
     /// Next item in order; std::nullopt at the end of the sequence.
     std::optional<Item> next();

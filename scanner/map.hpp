@@ -3,6 +3,7 @@
 /// (integrate a tracked frame, predict the surface seen from a pose, export), whichever way the
 /// map stores the surface (a TSDF volume, a surfel cloud).
 #include <cstddef>
+#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -67,6 +68,23 @@ class Map {
     virtual MapExportResult export_to(const MapExportOptions& options) const = 0;
 
     [[nodiscard]] virtual MapStatistics statistics() const = 0;
+
+    /// Checkpoints: writes the map's complete state (everything integrate() and predict()
+    /// depend on) to a binary stream, so that a map of the same configuration that reads it back
+    /// with load_state() continues exactly as this one would. The base versions throw
+    /// std::logic_error naming the backend (a backend without checkpoint support).
+    virtual void save_state(std::ostream& os) const;
+    /// Replaces this map's state by one written by save_state(); throws std::runtime_error when
+    /// the stream is truncated or was written by another backend.
+    virtual void load_state(std::istream& is);
+
+    /// A memory bound: with growth off the map keeps updating what it holds but stores nothing
+    /// new (the TSDF allocates no leaves, the surfel map adds no surfels). On by default.
+    virtual void set_growth(bool enabled) { growth_ = enabled; }
+    [[nodiscard]] bool growth() const { return growth_; }
+
+  protected:
+    bool growth_ = true;
 };
 
 }  // namespace vscan::scanner

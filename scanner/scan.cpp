@@ -4,9 +4,11 @@
 
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 
 #include <nlohmann/json.hpp>
 
+#include "io/binary.hpp"
 #include "io/file_util.hpp"
 #include "io/trajectory.hpp"
 
@@ -15,8 +17,123 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+nlohmann::json frame_json(const FrameResult& f) {
+    nlohmann::json ms;
+    for (int k = 0; k < kStageCount; ++k) ms[kStageNames[k]] = f.ms[k];
+    nlohmann::json fj = {{"index", f.index},
+                         {"timestamp", f.timestamp},
+                         {"tracked", f.tracked},
+                         {"iterations", f.icp.iterations},
+                         {"inlier_ratio", f.icp.inlier_ratio},
+                         {"rmse", f.icp.rmse},
+                         {"min_eigenvalue", f.icp.min_eigenvalue},
+                         {"ms", ms}};
+    if (!f.tracked) fj["lost_reason"] = f.lost_reason;
+    if (f.recovered) fj["recovered"] = true;
+    return fj;
+}
+
+/// Inverse of frame_json (what a checkpoint keeps of the frames done).
+FrameResult frame_from_json(const nlohmann::json& fj) {
+    FrameResult f;
+    f.index = fj.at("index").get<int>();
+    f.timestamp = fj.at("timestamp").get<double>();
+    f.tracked = fj.at("tracked").get<bool>();
+    f.icp.iterations = fj.at("iterations").get<int>();
+    f.icp.inlier_ratio = fj.at("inlier_ratio").get<double>();
+    f.icp.rmse = fj.at("rmse").get<double>();
+    f.icp.min_eigenvalue = fj.at("min_eigenvalue").get<double>();
+    for (int k = 0; k < kStageCount; ++k) f.ms[k] = fj.at("ms").at(kStageNames[k]).get<double>();
+    f.lost_reason = fj.value("lost_reason", std::string());
+    f.recovered = fj.value("recovered", false);
+    return f;
+}
+
+/// What a checkpoint must agree on with the run that resumes it: the frames and every setting
+/// that changes the result.
+nlohmann::json fingerprint(const TumSequence& sequence, const ScanConfig& c) {
+    const auto& K = sequence.intrinsics();
+    const auto& e = sequence.entries();
+    return {{"sequence", std::filesystem::weakly_canonical(sequence.directory()).string()},
+            {"frames", sequence.size()},
+            {"first_stamp", e.empty() ? 0.0 : e.front().depth_timestamp},
+            {"last_stamp", e.empty() ? 0.0 : e.back().depth_timestamp},
+            {"intrinsics", {K.fx, K.fy, K.cx, K.cy, K.width, K.height}},
+            {"map", map_kind_name(c.map)},
+            {"voxel_size", c.volume.voxel_size},
+            {"truncation", c.volume.truncation},
+            {"max_weight", c.volume.max_weight},
+            {"min_depth", c.volume.min_depth},
+            {"max_depth", c.volume.max_depth},
+            {"weight_falloff", c.volume.weight_falloff},
+            {"color_weight", c.icp.color_weight},
+            {"prediction_level", c.raycast.level},
+            {"recovery", c.recovery.enabled},
+            {"constant_velocity", c.constant_velocity}};
+}
+
+constexpr char kCheckpointMagic[] = "VSCANCKPT1\n";
+constexpr char kCheckpointEnd[] = "VSCANEND";
+
+/// OUT/checkpoint.vscan: magic, the JSON meta (fingerprint, position, results so far), the
+/// scanner's binary state (tracking + map), an end marker that shows the file is complete.
+void write_checkpoint(const std::string& path, const nlohmann::json& meta, const Scanner& scanner) {
+    write_atomically(path, [&](const std::string& tmp) {
+        std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
+        if (!os) throw std::runtime_error("cannot open '" + tmp + "' for writing");
+        binary::Writer w(os);
+        os.write(kCheckpointMagic, sizeof kCheckpointMagic - 1);
+        w.string(meta.dump());
+        scanner.save_state(os);
+        os.write(kCheckpointEnd, sizeof kCheckpointEnd - 1);
+        os.close();
+        if (!os) throw std::runtime_error("error while writing '" + tmp + "'");
+    });
+}
+
+/// Reads a checkpoint into `scanner`; returns its meta. Throws std::runtime_error naming the
+/// file when it is missing, truncated, of another version or another run.
+nlohmann::json read_checkpoint(const std::string& path, Scanner& scanner,
+                               const nlohmann::json& expected) {
+    std::ifstream is(path, std::ios::binary);
+    if (!is)
+        throw std::runtime_error("cannot resume: no checkpoint '" + path +
+                                 "' (a scan writes one with --checkpoint-every N, or when "
+                                 "interrupted; a completed scan removes it)");
+    try {
+        char magic[sizeof kCheckpointMagic - 1];
+        is.read(magic, sizeof magic);
+        if (!is || std::string(magic, sizeof magic) != kCheckpointMagic)
+            throw std::runtime_error("not a vscan checkpoint (or of another version)");
+        binary::Reader r(is, "checkpoint");
+        std::string text;
+        r.string(text, "meta", 1u << 30);
+        const nlohmann::json meta = nlohmann::json::parse(text);
+        const nlohmann::json& fp = meta.at("fingerprint");
+        for (const auto& [key, value] : expected.items()) {
+            if (!fp.contains(key) || fp.at(key) != value)
+                throw std::runtime_error("it was made with " + key + " = " +
+                                         (fp.contains(key) ? fp.at(key).dump() : "?") +
+                                         ", this run has " + key + " = " + value.dump());
+        }
+        scanner.load_state(is);
+        char end[sizeof kCheckpointEnd - 1];
+        is.read(end, sizeof end);
+        if (!is || std::string(end, sizeof end) != kCheckpointEnd)
+            throw std::runtime_error("truncated (no end marker)");
+        return meta;
+    } catch (const std::exception& e) {
+        throw std::runtime_error("cannot resume from '" + path + "': " + e.what());
+    }
+}
+
+/// Every file a scan writes into its output directory.
+constexpr std::array<const char*, 8> kOutputFiles = {
+    "trajectory.txt", "mesh.ply",    "mesh.glb",    "map.vdb",
+    "surfels.ply",    "surfels.glb", "report.json", kCheckpointFile};
+
 nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
-                           const TumSequence& sequence) {
+                           const TumSequence& sequence, const ScanOptions& options) {
     nlohmann::json j;
     j["sequence"] = sequence.directory();
     j["camera"] = sequence.camera_name();
@@ -30,6 +147,8 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     j["frames_skipped"] = s.frames_skipped;
     j["frames_processed"] = s.per_frame.size();
     j["interrupted"] = s.interrupted;
+    j["resumed_at"] = s.resumed_at;
+    j["checkpoints"] = {{"written", s.checkpoints_written}, {"mean_ms", s.checkpoint_ms}};
     j["seconds"] = s.seconds;
     j["fps"] = s.fps;
     nlohmann::json stages;
@@ -39,6 +158,9 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     j["voxel_size"] = config.volume.voxel_size;
     j["truncation"] = config.volume.truncation;
     j["map"] = {{"backend", s.map_backend}, {"memory_mb", s.map_mb}};
+    if (options.max_map_mb > 0) j["map"]["limit_mb"] = options.max_map_mb;
+    if (s.growth_stopped_at_frame >= 0)
+        j["map"]["growth_stopped_at_frame"] = s.growth_stopped_at_frame;
     if (config.map == MapKind::kTsdf)
         j["map"]["leaves"] = s.map_leaves;
     else
@@ -56,21 +178,7 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     }
     j["lost_intervals"] = lost;
     nlohmann::json frames = nlohmann::json::array();
-    for (const auto& f : s.per_frame) {
-        nlohmann::json ms;
-        for (int k = 0; k < kStageCount; ++k) ms[kStageNames[k]] = f.ms[k];
-        nlohmann::json fj = {{"index", f.index},
-                             {"timestamp", f.timestamp},
-                             {"tracked", f.tracked},
-                             {"iterations", f.icp.iterations},
-                             {"inlier_ratio", f.icp.inlier_ratio},
-                             {"rmse", f.icp.rmse},
-                             {"min_eigenvalue", f.icp.min_eigenvalue},
-                             {"ms", ms}};
-        if (!f.tracked) fj["lost_reason"] = f.lost_reason;
-        if (f.recovered) fj["recovered"] = true;
-        frames.push_back(fj);
-    }
+    for (const auto& f : s.per_frame) frames.push_back(frame_json(f));
     j["per_frame"] = frames;
     return j;
 }
@@ -87,25 +195,89 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
                           const ScanOptions& options, const ProgressFn& progress) {
     ensure_writable_directory(options.output_dir);
     const std::filesystem::path out(options.output_dir);
+    const std::string checkpoint_path = (out / kCheckpointFile).string();
 
     ScanSummary s;
     s.frames = sequence.size();
-    s.warnings = sequence.warnings();  // list lines dropped or out of order, by file:line
+    auto warn = [&](const std::string& message) {
+        s.warnings.push_back(message);
+        if (options.on_warning) options.on_warning(message);
+    };
     Scanner scanner(sequence.intrinsics(), config);
     std::array<size_t, kStageCount> stage_count{};
+    double seconds_before = 0;  // of the checkpointed run
+    size_t next = 0;            // sequence position of the next frame
+    const nlohmann::json expected = fingerprint(sequence, config);
+
+    if (options.resume) {
+        const nlohmann::json meta = read_checkpoint(checkpoint_path, scanner, expected);
+        const nlohmann::json& m = meta.at("summary");
+        next = meta.at("next").get<size_t>();
+        s.frames_tracked = m.at("frames_tracked");
+        s.frames_lost = m.at("frames_lost");
+        s.frames_recovered = m.at("frames_recovered");
+        s.frames_skipped = m.at("frames_skipped");
+        s.warnings = m.at("warnings").get<std::vector<std::string>>();
+        s.growth_stopped_at_frame = m.at("growth_stopped_at_frame");
+        seconds_before = m.at("seconds");
+        for (int k = 0; k < kStageCount; ++k) {
+            s.mean_ms[k] = m.at("stage_ms_sum").at(k);
+            stage_count[k] = m.at("stage_count").at(k);
+        }
+        for (const auto& fj : m.at("per_frame")) s.per_frame.push_back(frame_from_json(fj));
+        if (s.growth_stopped_at_frame >= 0) scanner.map().set_growth(false);
+        s.resumed_at = next;
+    } else {
+        // A new scan replaces an earlier run's results rather than mixing with them (a surfel
+        // run must not leave a TSDF run's map.vdb behind): say so, then remove them.
+        std::string removed;
+        for (const char* name : kOutputFiles) {
+            std::error_code ec;
+            if (std::filesystem::remove(out / name, ec)) removed += std::string(" ") + name;
+        }
+        // List lines dropped or out of order, by file:line.
+        for (const std::string& w : sequence.warnings()) warn(w);
+        if (!removed.empty())
+            warn("'" + options.output_dir + "' held an earlier run's results, removed:" + removed);
+    }
+
+    auto save_checkpoint = [&](double seconds_now) {
+        const auto t0 = Clock::now();
+        nlohmann::json m;
+        m["frames_tracked"] = s.frames_tracked;
+        m["frames_lost"] = s.frames_lost;
+        m["frames_recovered"] = s.frames_recovered;
+        m["frames_skipped"] = s.frames_skipped;
+        m["warnings"] = s.warnings;
+        m["growth_stopped_at_frame"] = s.growth_stopped_at_frame;
+        m["seconds"] = seconds_now;
+        m["stage_ms_sum"] = s.mean_ms;
+        m["stage_count"] = stage_count;
+        nlohmann::json frames = nlohmann::json::array();
+        for (const auto& f : s.per_frame) frames.push_back(frame_json(f));
+        m["per_frame"] = frames;
+        const nlohmann::json meta = {
+            {"version", 1}, {"fingerprint", expected}, {"next", next}, {"summary", m}};
+        write_checkpoint(checkpoint_path, meta, scanner);
+        s.checkpoint_ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        ++s.checkpoints_written;
+    };
 
     const auto t_start = Clock::now();
-    Prefetcher prefetcher(sequence);
+    auto seconds_now = [&] {
+        return seconds_before + std::chrono::duration<double>(Clock::now() - t_start).count();
+    };
+    Prefetcher prefetcher(sequence, 4, next);
     while (true) {
         const auto t_wait = Clock::now();
         auto item = prefetcher.next();
         const double decode_ms =
             std::chrono::duration<double, std::milli>(Clock::now() - t_wait).count();
         if (!item) break;
+        next = item->index + 1;
         if (!item->frame) {
             ++s.frames_skipped;
-            s.warnings.push_back("frame " + std::to_string(item->index) +
-                                 " skipped: " + item->error);
+            warn("frame " + std::to_string(item->index) + " skipped: " + item->error);
             continue;
         }
         FrameResult r = scanner.process(*item->frame);
@@ -117,12 +289,30 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
         (r.tracked ? s.frames_tracked : s.frames_lost)++;
         if (r.recovered) ++s.frames_recovered;
         s.per_frame.push_back(r);
-        if (progress) progress(r, s.per_frame.size() + s.frames_skipped, s.frames);
+        if (options.max_map_mb > 0 && r.tracked && scanner.map().growth()) {
+            const double mb = double(scanner.map().statistics().memory_bytes) / (1024.0 * 1024.0);
+            if (mb > options.max_map_mb) {
+                scanner.map().set_growth(false);
+                s.growth_stopped_at_frame = r.index;
+                char buf[320];
+                std::snprintf(buf, sizeof buf,
+                              "map memory %.1f MiB exceeds the limit of %.1f MiB at frame %d: the "
+                              "map stops growing (frames are still tracked and update the surface "
+                              "mapped so far; new surface is not added)",
+                              mb, options.max_map_mb, r.index);
+                warn(buf);
+            }
+        }
+        const size_t done = s.per_frame.size() + s.frames_skipped;
+        if (progress) progress(r, done, s.frames);
         if (options.stop && options.stop->load()) {
             s.interrupted = true;
             prefetcher.stop();
             break;
         }
+        if (options.checkpoint_every > 0 && done % size_t(options.checkpoint_every) == 0 &&
+            next < sequence.size())
+            save_checkpoint(seconds_now());
     }
     // Nothing decoded: empty outputs would look like a result. The last warning names a file.
     if (s.per_frame.empty() && !s.interrupted) {
@@ -130,7 +320,10 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
                                  std::to_string(s.frames_skipped) + " skipped); last: " +
                                  (s.warnings.empty() ? std::string("-") : s.warnings.back()));
     }
-    s.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
+    s.seconds = seconds_now();
+    // An interrupted scan keeps its work: the next run can --resume from here.
+    if (s.interrupted && !s.per_frame.empty()) save_checkpoint(s.seconds);
+    if (s.checkpoints_written) s.checkpoint_ms /= double(s.checkpoints_written);
     const size_t processed = s.per_frame.size();
     s.fps = s.seconds > 0 ? double(processed) / s.seconds : 0;
     for (int k = 0; k < kStageCount; ++k)
@@ -151,7 +344,12 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
     s.map_mb = double(stats.memory_bytes) / (1024.0 * 1024.0);
     s.peak_rss_mb = peak_rss_mb();
     write_file_atomically((out / "report.json").string(),
-                          report_json(s, config, sequence).dump(2) + "\n");
+                          report_json(s, config, sequence, options).dump(2) + "\n");
+    // The outputs now hold every frame: a checkpoint would only resume a finished scan.
+    if (!s.interrupted) {
+        std::error_code ec;
+        std::filesystem::remove(checkpoint_path, ec);
+    }
     return s;
 }
 

@@ -19,6 +19,22 @@ struct ScanOptions {
     /// Checked after every frame: when it becomes true the scan stops and writes every output
     /// for the frames done so far (the report says "interrupted": true).
     const std::atomic<bool>* stop = nullptr;
+    /// Every this many frames (0: never) the scan writes OUT/checkpoint.vscan atomically: the
+    /// map, the tracking state and the results so far. An interrupted scan writes one too; a
+    /// scan that completes removes it.
+    int checkpoint_every = 0;
+    /// Continue from OUT/checkpoint.vscan instead of starting over. The sequence and every
+    /// setting that changes the result must be those of the checkpointed run (checked, the
+    /// first difference is named); the scan is deterministic, so the trajectory is the one an
+    /// uninterrupted run gives.
+    bool resume = false;
+    /// A bound on the map's own memory, MiB (0: none). When the map outgrows it, the scan warns
+    /// and the map stops growing: later frames are still tracked and update the surface already
+    /// mapped, but new surface is not added. The frame that crosses the bound may exceed it by
+    /// its own allocation.
+    double max_map_mb = 0;
+    /// Called with every warning as it happens (they are also in ScanSummary::warnings).
+    std::function<void(const std::string&)> on_warning;
 };
 
 struct ScanSummary {
@@ -38,7 +54,14 @@ struct ScanSummary {
     size_t mesh_vertices = 0, mesh_faces = 0;
     std::vector<FrameResult> per_frame;
     std::vector<std::string> warnings;  ///< skipped frames, with the reason
+    size_t resumed_at = 0;              ///< frames taken from the checkpoint (0: a fresh scan)
+    size_t checkpoints_written = 0;
+    double checkpoint_ms = 0;          ///< mean time to write one
+    int growth_stopped_at_frame = -1;  ///< frame index at which max_map_mb stopped the map
 };
+
+/// The file a scan's checkpoints go to, in its output directory.
+inline constexpr const char* kCheckpointFile = "checkpoint.vscan";
 
 /// Called after every frame (for a progress display).
 using ProgressFn = std::function<void(const FrameResult&, size_t done, size_t total)>;

@@ -4,8 +4,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <sstream>
 #include <stdexcept>
 
+#include "io/binary.hpp"
 #include "scanner/tsdf_map.hpp"
 
 namespace vscan::scanner {
@@ -14,6 +16,20 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+constexpr uint32_t kStateMagic = 0x53435653;  // "SVCS"
+constexpr uint32_t kStateVersion = 1;
+
+void write_pose(binary::Writer& w, const Eigen::Isometry3d& T) {
+    w.value(Eigen::Matrix<double, 3, 4>(T.matrix().topRows<3>()));
+}
+
+Eigen::Isometry3d read_pose(binary::Reader& r, const char* field) {
+    const auto m = r.value<Eigen::Matrix<double, 3, 4>>(field);
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.matrix().topRows<3>() = m;
+    return T;
 }
 
 double rotation_deg(const Eigen::Isometry3d& T) {
@@ -151,6 +167,72 @@ FrameResult Scanner::process(const Frame& frame) {
     }
     ++frames_seen_;
     return out;
+}
+
+void Scanner::save_state(std::ostream& os) const {
+    binary::Writer w(os);
+    w.value(kStateMagic);
+    w.value(kStateVersion);
+    w.value(uint8_t(map_->kind() == MapKind::kTsdf ? 0 : 1));
+    w.value(uint8_t(has_prediction_));
+    write_pose(w, T_last_);
+    w.value(t_last_);
+    write_pose(w, velocity_);
+    w.value(int32_t(frames_seen_));
+    w.value(uint64_t(trajectory_.size()));
+    for (const StampedPose& p : trajectory_) {
+        w.value(p.timestamp);
+        write_pose(w, p.T_world_camera);
+    }
+    // The prediction: the next frame is tracked against it, and the TSDF raycast starts every
+    // pixel from its previous depth, so a re-raycast would not continue bit for bit.
+    w.value(prediction_.K);
+    write_pose(w, prediction_.T_world_camera);
+    w.image(prediction_.vertices);
+    w.image(prediction_.normals);
+    w.image(prediction_.color);
+    w.image(prediction_.depth);
+    // The map's state as one sized block: its reader (OpenVDB's stream) may read ahead.
+    std::ostringstream map_state(std::ios::binary);
+    map_->save_state(map_state);
+    w.string(std::move(map_state).str());
+    w.check("the scanner state");
+}
+
+void Scanner::load_state(std::istream& is) {
+    binary::Reader r(is, "scanner state");
+    if (r.value<uint32_t>("magic") != kStateMagic) r.fail("not a scanner state");
+    if (r.value<uint32_t>("version") != kStateVersion) r.fail("unsupported version");
+    const auto kind = r.value<uint8_t>("map backend");
+    if (kind != (map_->kind() == MapKind::kTsdf ? 0 : 1))
+        throw std::runtime_error(std::string("scanner state is of the ") +
+                                 (kind == 0 ? "tsdf" : "surfels") + " backend, this scan uses " +
+                                 map_kind_name(map_->kind()));
+    has_prediction_ = r.value<uint8_t>("has_prediction") != 0;
+    T_last_ = read_pose(r, "last pose");
+    r.value(t_last_, "last time");
+    velocity_ = read_pose(r, "velocity");
+    frames_seen_ = r.value<int32_t>("frames seen");
+    const auto n = r.value<uint64_t>("trajectory size");
+    if (n > (uint64_t(1) << 32)) r.fail("trajectory size");
+    trajectory_.clear();
+    trajectory_.reserve(size_t(n));
+    for (uint64_t i = 0; i < n; ++i) {
+        StampedPose p;
+        r.value(p.timestamp, "trajectory");
+        p.T_world_camera = read_pose(r, "trajectory");
+        trajectory_.push_back(p);
+    }
+    r.value(prediction_.K, "prediction intrinsics");
+    prediction_.T_world_camera = read_pose(r, "prediction pose");
+    r.image(prediction_.vertices, "prediction vertices");
+    r.image(prediction_.normals, "prediction normals");
+    r.image(prediction_.color, "prediction colour");
+    r.image(prediction_.depth, "prediction depth");
+    std::string map_state;
+    r.string(map_state, "map state", uint64_t(1) << 40);
+    std::istringstream map_stream(std::move(map_state), std::ios::binary);
+    map_->load_state(map_stream);
 }
 
 }  // namespace vscan::scanner

@@ -90,6 +90,16 @@ class Scanner {
     [[nodiscard]] const Trajectory& trajectory() const { return trajectory_; }
     [[nodiscard]] const ScanConfig& config() const { return config_; }
 
+    /// Checkpoints: the tracking state (last pose and time, velocity, the prediction the next
+    /// frame is tracked against, the trajectory) followed by the map's (Map::save_state). A
+    /// scanner of the same intrinsics and configuration that reads it back with load_state()
+    /// processes the following frames exactly as this one would.
+    void save_state(std::ostream& os) const;
+    /// Throws std::runtime_error when the stream is truncated or not a scanner state.
+    void load_state(std::istream& is);
+    /// The map accessible for its memory bound (Map::set_growth).
+    [[nodiscard]] Map& map() { return *map_; }
+
   private:
     /// Why a tracking result is rejected, or empty when it is accepted.
     [[nodiscard]] std::string reject_reason(const icp::Result& r, const Eigen::Isometry3d& T_prev,

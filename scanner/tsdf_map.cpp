@@ -1,7 +1,11 @@
 #include "scanner/tsdf_map.hpp"
 
 #include <filesystem>
+#include <istream>
+#include <ostream>
 #include <stdexcept>
+
+#include <openvdb/io/Stream.h>
 
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
@@ -16,13 +20,23 @@ MapKind parse_map_kind(const std::string& name) {
     throw std::invalid_argument("map backend must be tsdf or surfels, got '" + name + "'");
 }
 
+void Map::save_state(std::ostream& /*os*/) const {
+    throw std::logic_error(std::string("the ") + map_kind_name(kind()) +
+                           " map backend does not support checkpoints");
+}
+
+void Map::load_state(std::istream& /*is*/) {
+    throw std::logic_error(std::string("the ") + map_kind_name(kind()) +
+                           " map backend does not support checkpoints");
+}
+
 TsdfMap::TsdfMap(const tsdf::VolumeConfig& volume, const raycast::RaycastConfig& raycast)
     : volume_(volume), raycast_(raycast) {}
 
 void TsdfMap::integrate(const Frame& frame, const FramePyramid& /*pyramid*/, const Intrinsics& K,
                         const Eigen::Isometry3d& T_world_camera) {
     // The raw depth: projective TSDF integration does its own averaging over frames.
-    volume_.integrate(frame.depth, frame.color, K, T_world_camera);
+    volume_.integrate(frame.depth, frame.color, K, T_world_camera, growth_);
 }
 
 void TsdfMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
@@ -53,6 +67,35 @@ MapExportResult TsdfMap::export_to(const MapExportOptions& options) const {
         r.files.push_back("map.vdb");
     }
     return r;
+}
+
+void TsdfMap::save_state(std::ostream& os) const {
+    openvdb::GridPtrVec grids{volume_.tsdf, volume_.weight, volume_.color};
+    openvdb::io::Stream stream(os);
+    stream.write(grids);
+    if (!os) throw std::runtime_error("TsdfMap::save_state: write failed");
+}
+
+void TsdfMap::load_state(std::istream& is) {
+    openvdb::GridPtrVecPtr grids;
+    try {
+        openvdb::io::Stream stream(is);
+        grids = stream.getGrids();
+    } catch (const std::exception& e) {
+        throw std::runtime_error(std::string("TSDF map state unreadable: ") + e.what());
+    }
+    openvdb::FloatGrid::Ptr tsdf, weight;
+    openvdb::Vec3fGrid::Ptr color;
+    for (const auto& g : *grids) {
+        if (g->getName() == "tsdf") tsdf = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+        if (g->getName() == "weight") weight = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+        if (g->getName() == "color") color = openvdb::gridPtrCast<openvdb::Vec3fGrid>(g);
+    }
+    if (!tsdf || !weight || !color)
+        throw std::runtime_error("TSDF map state lacks the tsdf / weight / color grids");
+    volume_.tsdf = tsdf;
+    volume_.weight = weight;
+    volume_.color = color;
 }
 
 MapStatistics TsdfMap::statistics() const {

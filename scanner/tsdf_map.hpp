@@ -21,6 +21,9 @@ class TsdfMap final : public Map {
                  raycast::Prediction& out) override;
     MapExportResult export_to(const MapExportOptions& options) const override;
     [[nodiscard]] MapStatistics statistics() const override;
+    /// The three grids as an OpenVDB stream (exact: full-precision floats).
+    void save_state(std::ostream& os) const override;
+    void load_state(std::istream& is) override;
 
     [[nodiscard]] const tsdf::Volume& volume() const { return volume_; }
 

@@ -25,6 +25,7 @@ struct ScanArgs {
     int first = 0, frames = -1, threads = 0;
     bool quiet = false, no_map = false, no_recovery = false;
     std::string map = "tsdf";
+    std::string resume;  ///< output directory of the scan to continue
     scanner::ScanConfig config;
     scanner::ScanOptions options;
 };
@@ -74,7 +75,16 @@ int run_scan(ScanArgs& a) {
     so.max_frames = a.frames;
     if (!a.intrinsics.empty()) so.intrinsics = parse_intrinsics(a.intrinsics);
     const TumSequence sequence(a.sequence, so);
+    if (!a.resume.empty()) {
+        a.options.resume = true;
+        a.output = a.resume;
+    }
     a.options.output_dir = a.output;
+    bool progress_line = false;  // a warning starts on a fresh line, not after the progress bar
+    a.options.on_warning = [&](const std::string& w) {
+        std::fprintf(stderr, "%swarning: %s\n", progress_line ? "\n" : "", w.c_str());
+        progress_line = false;
+    };
     a.options.write_map = !a.no_map;
     a.config.recovery.enabled = !a.no_recovery;
     a.config.map = scanner::parse_map_kind(a.map);
@@ -101,11 +111,15 @@ int run_scan(ScanArgs& a) {
             const double s =
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             print_progress(r, done, total, s, lost);
+            progress_line = true;
         };
     const auto s = scanner::scan_sequence(sequence, a.config, a.options, progress);
     if (!a.quiet) std::fprintf(stderr, "\n");
 
-    for (const auto& w : s.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+    if (!s.warnings.empty())
+        std::fprintf(stderr, "%zu warning(s), listed in %s/report.json\n", s.warnings.size(),
+                     a.output.c_str());
+    if (s.resumed_at) std::printf("resumed     from the checkpoint at frame %zu\n", s.resumed_at);
     std::printf("frames      %zu (tracked %zu, lost %zu, skipped %zu)\n", s.frames,
                 s.frames_tracked, s.frames_lost, s.frames_skipped);
     std::printf("speed       %.1f fps (%.2f s)\n", s.fps, s.seconds);
@@ -119,6 +133,12 @@ int run_scan(ScanArgs& a) {
     else
         std::printf("map         surfels, %zu surfels, %.1f MiB; mesh %zu vertices, %zu faces\n",
                     s.map_surfels, s.map_mb, s.mesh_vertices, s.mesh_faces);
+    if (s.growth_stopped_at_frame >= 0)
+        std::printf("map limit   %.0f MiB reached at frame %d: the map stopped growing there\n",
+                    a.options.max_map_mb, s.growth_stopped_at_frame);
+    if (s.checkpoints_written)
+        std::printf("checkpoints %zu written to %s/%s (%.0f ms each)\n", s.checkpoints_written,
+                    a.output.c_str(), scanner::kCheckpointFile, s.checkpoint_ms);
     std::printf("peak memory %.0f MiB\n", s.peak_rss_mb);
     if (!sequence.groundtruth().empty()) {
         try {
@@ -135,8 +155,10 @@ int run_scan(ScanArgs& a) {
                 a.output.c_str(),
                 a.config.map == scanner::MapKind::kTsdf ? "map.vdb" : "surfels.ply, surfels.glb");
     if (s.interrupted) {
-        std::printf("interrupted after %zu of %zu frames; outputs cover the frames done\n",
-                    s.per_frame.size() + s.frames_skipped, s.frames);
+        std::printf(
+            "interrupted after %zu of %zu frames; outputs cover the frames done; continue "
+            "with the same arguments and --resume %s\n",
+            s.per_frame.size() + s.frames_skipped, s.frames, a.output.c_str());
         return kExitInterrupted;
     }
     return 0;
@@ -150,13 +172,17 @@ Command add_scan_command(CLI::App& app) {
     c->footer(
         "Example:\n  vscan scan rgbd_dataset_freiburg1_desk -o out\n"
         "  vscan scan 7scenes_redkitchen --camera 7scenes --depth-scale 1000 --frames 300 -o out\n"
-        "  vscan scan synth_default --map surfels -o out_surfels");
+        "  vscan scan synth_default --map surfels -o out_surfels\n"
+        "  vscan scan synth_default -o out --checkpoint-every 100   # Ctrl-C, then:\n"
+        "  vscan scan synth_default --resume out");
     c->add_option("sequence", a->sequence,
                   "Sequence directory (rgb.txt + depth.txt, or associations.txt)")
         ->required()
         ->check(CLI::ExistingDirectory);
-    c->add_option("-o,--output", a->output, "Output directory (created when missing)")
-        ->capture_default_str();
+    auto* output = c->add_option("-o,--output", a->output,
+                                 "Output directory (created when missing; an earlier run's "
+                                 "results there are replaced)")
+                       ->capture_default_str();
     c->add_option("--intrinsics", a->intrinsics, "fx,fy,cx,cy[,width,height] (overrides --camera)");
     c->add_option("--camera", a->camera,
                   "Camera preset: " + camera_preset_names() +
@@ -200,6 +226,21 @@ Command add_scan_command(CLI::App& app) {
         ->check(CLI::IsMember({"tsdf", "surfels"}));
     c->add_flag("--no-map", a->no_map,
                 "Do not write the map's native files (map.vdb, or surfels.ply + surfels.glb)");
+    c->add_option("--checkpoint-every", a->options.checkpoint_every,
+                  "Save the map and tracking state to OUT/checkpoint.vscan every N frames "
+                  "(0: only when interrupted)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--resume", a->resume,
+                  "Continue the interrupted scan in this output directory from its checkpoint "
+                  "(give the same sequence and settings; implies -o)")
+        ->check(CLI::ExistingDirectory)
+        ->excludes(output);
+    c->add_option("--max-memory", a->options.max_map_mb,
+                  "Bound on the map's memory, MiB: beyond it the map stops growing, with a "
+                  "warning (0: no bound)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_flag("-q,--quiet", a->quiet, "No progress bar");
     return {c, [a] { return run_scan(*a); }};
 }

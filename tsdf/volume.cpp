@@ -304,7 +304,8 @@ Volume::Volume(const VolumeConfig& config) : config_(config) {
 }
 
 IntegrateStats Volume::integrate(const DepthImage& depth, const ColorImage& color_image,
-                                 const Intrinsics& K, const Eigen::Isometry3d& T_world_camera) {
+                                 const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
+                                 bool allocate) {
     if (depth.empty()) return {};
     if (!K.is_valid()) throw std::invalid_argument("tsdf::Volume::integrate: invalid intrinsics");
     if (!color_image.empty() &&
@@ -318,16 +319,20 @@ IntegrateStats Volume::integrate(const DepthImage& depth, const ColorImage& colo
     const std::vector<openvdb::Coord> origins = touched_leaves(depth, K, T_wc, config_);
 
     // Allocation is single-threaded: OpenVDB's tree is not safe for concurrent topology edits.
-    std::vector<LeafTriple> leaves(origins.size());
+    std::vector<LeafTriple> leaves;
+    leaves.reserve(origins.size());
     {
         auto ta = tsdf->getUnsafeAccessor();
         auto wa = weight->getUnsafeAccessor();
         auto ca = color->getUnsafeAccessor();
-        for (size_t i = 0; i < origins.size(); ++i) {
-            leaves[i].is_new = ta.probeLeaf(origins[i]) == nullptr;
-            leaves[i].tsdf = ta.touchLeaf(origins[i]);
-            leaves[i].weight = wa.touchLeaf(origins[i]);
-            leaves[i].color = ca.touchLeaf(origins[i]);
+        for (const openvdb::Coord& o : origins) {
+            LeafTriple leaf;
+            leaf.is_new = ta.probeLeaf(o) == nullptr;
+            if (leaf.is_new && !allocate) continue;
+            leaf.tsdf = ta.touchLeaf(o);
+            leaf.weight = wa.touchLeaf(o);
+            leaf.color = ca.touchLeaf(o);
+            leaves.push_back(leaf);
         }
     }
 

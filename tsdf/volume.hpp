@@ -54,9 +54,10 @@ class Volume {
     /// 4 pixels agree, else the nearest), skipped below -truncation (occluded), clamped to
     /// +truncation in front; running weighted average capped at max_weight. Voxels get active
     /// (observed) with their first update; colour comes from the nearest pixel.
-    /// Depth outside [min_depth, max_depth], 0 or NaN is ignored.
+    /// Depth outside [min_depth, max_depth], 0 or NaN is ignored. With allocate = false only
+    /// leaves that already exist are updated: the map stops growing (a memory bound).
     IntegrateStats integrate(const DepthImage& depth, const ColorImage& color, const Intrinsics& K,
-                             const Eigen::Isometry3d& T_world_camera);
+                             const Eigen::Isometry3d& T_world_camera, bool allocate = true);
 
     /// Marching cubes over active leaves, parallel over leaves, vertices shared between cubes.
     /// A cube is meshed only when all 8 corners are observed with weight >= min_weight; faces

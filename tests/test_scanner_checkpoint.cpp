@@ -1,0 +1,238 @@
+// Checkpoint and resume (a resumed scan gives the uninterrupted run's trajectory, byte for
+// byte), the map memory bound, and an output directory that held an earlier run.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "datasets/synth.hpp"
+#include "scanner/scan.hpp"
+#include "temp_dir.hpp"
+
+using namespace vscan;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kFrames = 40;
+
+Intrinsics small_camera() {
+    Intrinsics K = datasets::SynthConfig::default_intrinsics().level(1);  // 320 x 240
+    return K;
+}
+
+/// A 40-frame synthetic sequence at 320 x 240, generated once per build directory. Generated
+/// into a private directory and renamed into place, so test processes running at once never
+/// see a half-written one.
+fs::path sequence_dir() {
+    const fs::path dir = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_checkpoint_40";
+    if (fs::exists(dir / "groundtruth.txt")) return dir;
+    const fs::path tmp = dir.string() + ".tmp." + std::to_string(::getpid());
+    datasets::SynthConfig config;
+    config.frames = kFrames;
+    config.seed = 3;
+    config.K = small_camera();
+    datasets::write_synthetic_sequence(tmp.string(), config);
+    std::error_code ec;
+    fs::rename(tmp, dir, ec);
+    if (ec) fs::remove_all(tmp);  // another process got there first
+    return dir;
+}
+
+TumSequence sequence() {
+    SequenceOptions so;
+    so.intrinsics = small_camera();
+    return TumSequence(sequence_dir().string(), so);
+}
+
+std::string read_text(const fs::path& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+}
+
+nlohmann::json read_report(const fs::path& dir) {
+    return nlohmann::json::parse(read_text(dir / "report.json"));
+}
+
+scanner::ScanOptions options(const fs::path& dir) {
+    scanner::ScanOptions o;
+    o.output_dir = dir.string();
+    o.write_map = false;
+    return o;
+}
+
+/// A scan stopped (as by SIGINT) once `at` frames are done.
+scanner::ScanSummary interrupted_scan(const TumSequence& seq, const scanner::ScanConfig& config,
+                                      scanner::ScanOptions o, size_t at) {
+    std::atomic<bool> stop{false};
+    o.stop = &stop;
+    return scanner::scan_sequence(seq, config, o, [&](const auto&, size_t done, size_t) {
+        if (done == at) stop = true;
+    });
+}
+
+}  // namespace
+
+TEST(ScannerCheckpoint, ResumeAfterInterruptionGivesTheUninterruptedTrajectory) {
+    test_util::TempDir tmp("checkpoint");
+    const TumSequence seq = sequence();
+    const scanner::ScanConfig config;
+
+    const auto full = scanner::scan_sequence(seq, config, options(tmp.path / "full"));
+    ASSERT_EQ(full.frames_tracked, size_t(kFrames));
+
+    const fs::path out = tmp.path / "resumed";
+    auto o = options(out);
+    o.checkpoint_every = 10;
+    const auto first = interrupted_scan(seq, config, o, 25);
+    EXPECT_TRUE(first.interrupted);
+    EXPECT_EQ(first.per_frame.size(), 25u);
+    EXPECT_EQ(first.checkpoints_written, 3u);  // after frames 10 and 20, and the interruption
+    ASSERT_TRUE(fs::exists(out / scanner::kCheckpointFile));
+    EXPECT_TRUE(read_report(out).at("interrupted").get<bool>());
+
+    o.resume = true;
+    const auto second = scanner::scan_sequence(seq, config, o);
+    EXPECT_FALSE(second.interrupted);
+    EXPECT_EQ(second.resumed_at, 25u);
+    EXPECT_EQ(second.per_frame.size(), size_t(kFrames));
+    EXPECT_EQ(second.frames_tracked, full.frames_tracked);
+    // Deterministic: the same poses to the last written digit, and the same map.
+    EXPECT_EQ(read_text(out / "trajectory.txt"), read_text(tmp.path / "full" / "trajectory.txt"));
+    EXPECT_EQ(second.mesh_vertices, full.mesh_vertices);
+    EXPECT_EQ(second.mesh_faces, full.mesh_faces);
+    EXPECT_EQ(second.map_leaves, full.map_leaves);
+    // A completed scan leaves no checkpoint behind; its report covers every frame.
+    EXPECT_FALSE(fs::exists(out / scanner::kCheckpointFile));
+    const auto report = read_report(out);
+    EXPECT_EQ(report.at("resumed_at").get<size_t>(), 25u);
+    EXPECT_EQ(report.at("per_frame").size(), size_t(kFrames));
+    EXPECT_FALSE(report.at("interrupted").get<bool>());
+}
+
+TEST(ScannerCheckpoint, ResumeAfterACrashContinuesFromThePeriodicCheckpoint) {
+    test_util::TempDir tmp("checkpoint");
+    const TumSequence seq = sequence();
+    const scanner::ScanConfig config;
+    const auto full = scanner::scan_sequence(seq, config, options(tmp.path / "full"));
+
+    const fs::path out = tmp.path / "crashed";
+    auto o = options(out);
+    o.checkpoint_every = 15;
+    // A crash at frame 22: no outputs, the checkpoint of frame 15 stays.
+    EXPECT_THROW(scanner::scan_sequence(seq, config, o,
+                                        [](const auto&, size_t done, size_t) {
+                                            if (done == 22) throw std::runtime_error("crash");
+                                        }),
+                 std::runtime_error);
+    ASSERT_TRUE(fs::exists(out / scanner::kCheckpointFile));
+    EXPECT_FALSE(fs::exists(out / "trajectory.txt"));
+
+    o.resume = true;
+    const auto resumed = scanner::scan_sequence(seq, config, o);
+    EXPECT_EQ(resumed.resumed_at, 15u);
+    EXPECT_EQ(read_text(out / "trajectory.txt"), read_text(tmp.path / "full" / "trajectory.txt"));
+    EXPECT_EQ(resumed.mesh_vertices, full.mesh_vertices);
+}
+
+TEST(ScannerCheckpoint, ResumeRefusesAMissingCorruptOrForeignCheckpoint) {
+    test_util::TempDir tmp("checkpoint");
+    const TumSequence seq = sequence();
+    scanner::ScanConfig config;
+    const fs::path out = tmp.path / "out";
+    auto o = options(out);
+    o.resume = true;
+    try {
+        (void)scanner::scan_sequence(seq, config, o);
+        FAIL() << "resumed without a checkpoint";
+    } catch (const std::runtime_error& e) {
+        EXPECT_NE(std::string(e.what()).find("no checkpoint"), std::string::npos) << e.what();
+    }
+
+    o.resume = false;
+    o.checkpoint_every = 5;
+    (void)interrupted_scan(seq, config, o, 8);
+    const fs::path ckpt = out / scanner::kCheckpointFile;
+    ASSERT_TRUE(fs::exists(ckpt));
+    const std::string good = read_text(ckpt);
+
+    // Another voxel size: refused, naming the setting and both values.
+    o.resume = true;
+    scanner::ScanConfig other = config;
+    other.volume.voxel_size = 0.02f;
+    try {
+        (void)scanner::scan_sequence(seq, other, o);
+        FAIL() << "resumed with another voxel size";
+    } catch (const std::runtime_error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("voxel_size"), std::string::npos) << what;
+        EXPECT_NE(what.find(ckpt.string()), std::string::npos) << what;
+    }
+
+    // Truncated: refused, and the file is named.
+    for (size_t keep : {size_t(5), good.size() / 2, good.size() - 3}) {
+        {
+            std::ofstream f(ckpt, std::ios::binary | std::ios::trunc);
+            f.write(good.data(), std::streamsize(keep));
+        }
+        try {
+            (void)scanner::scan_sequence(seq, config, o);
+            FAIL() << "resumed from a checkpoint cut to " << keep << " bytes";
+        } catch (const std::runtime_error& e) {
+            EXPECT_NE(std::string(e.what()).find(ckpt.string()), std::string::npos) << e.what();
+        }
+    }
+}
+
+TEST(ScannerCheckpoint, MemoryBoundStopsTheMapGrowingWithAWarning) {
+    test_util::TempDir tmp("checkpoint");
+    const TumSequence seq = sequence();
+    const scanner::ScanConfig config;
+    const auto free_run = scanner::scan_sequence(seq, config, options(tmp.path / "free"));
+    ASSERT_GT(free_run.map_mb, 1.0);
+
+    auto o = options(tmp.path / "bounded");
+    o.max_map_mb = free_run.map_mb * 0.6;
+    std::vector<std::string> heard;
+    o.on_warning = [&](const std::string& w) { heard.push_back(w); };
+    const auto bounded = scanner::scan_sequence(seq, config, o);
+    ASSERT_GE(bounded.growth_stopped_at_frame, 0);
+    ASSERT_EQ(heard.size(), 1u);
+    EXPECT_NE(heard[0].find("stops growing"), std::string::npos) << heard[0];
+    EXPECT_LT(bounded.map_mb, free_run.map_mb * 0.9);
+    EXPECT_LT(bounded.map_leaves, free_run.map_leaves);
+    // The frames after the bound are still tracked, against the map as it was.
+    EXPECT_EQ(bounded.frames_tracked, size_t(kFrames));
+    const auto report = read_report(tmp.path / "bounded");
+    EXPECT_EQ(report.at("map").at("growth_stopped_at_frame").get<int>(),
+              bounded.growth_stopped_at_frame);
+    EXPECT_DOUBLE_EQ(report.at("map").at("limit_mb").get<double>(), o.max_map_mb);
+}
+
+TEST(ScannerCheckpoint, AnEarlierRunsResultsAreReplacedNotMixed) {
+    test_util::TempDir tmp("checkpoint");
+    const fs::path out = tmp.path / "out";
+    fs::create_directories(out);
+    for (const char* stale : {"map.vdb", "surfels.ply", "report.json"})
+        std::ofstream(out / stale) << "an earlier run";
+    std::ofstream(out / "notes.txt") << "the user's";
+    std::vector<std::string> heard;
+    auto o = options(out);  // write_map = false: no new map.vdb
+    o.on_warning = [&](const std::string& w) { heard.push_back(w); };
+    const auto s = scanner::scan_sequence(sequence(), scanner::ScanConfig{}, o);
+    EXPECT_FALSE(fs::exists(out / "map.vdb"));
+    EXPECT_FALSE(fs::exists(out / "surfels.ply"));
+    EXPECT_TRUE(fs::exists(out / "notes.txt"));  // not ours: left alone
+    ASSERT_FALSE(heard.empty());
+    EXPECT_NE(heard[0].find("map.vdb"), std::string::npos) << heard[0];
+    EXPECT_NE(read_text(out / "report.json"), "an earlier run");
+    EXPECT_EQ(s.frames_tracked, size_t(kFrames));
+}
