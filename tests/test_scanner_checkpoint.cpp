@@ -9,6 +9,8 @@
 #include <stdexcept>
 #include <string>
 
+#include <tbb/global_control.h>
+#include <tbb/task_arena.h>
 #include <nlohmann/json.hpp>
 
 #include "datasets/synth.hpp"
@@ -141,6 +143,27 @@ TEST(ScannerCheckpoint, ResumeAfterACrashContinuesFromThePeriodicCheckpoint) {
     EXPECT_EQ(resumed.resumed_at, 15u);
     EXPECT_EQ(read_text(out / "trajectory.txt"), read_text(tmp.path / "full" / "trajectory.txt"));
     EXPECT_EQ(resumed.mesh_vertices, full.mesh_vertices);
+}
+
+// What makes the resume exact: the scan does not depend on how its work is split into threads.
+TEST(ScannerCheckpoint, TrajectoryDoesNotDependOnTheThreadCount) {
+    test_util::TempDir tmp("checkpoint");
+    const TumSequence seq = sequence();
+    const scanner::ScanConfig config;
+    (void)scanner::scan_sequence(seq, config, options(tmp.path / "all"));
+    {
+        tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+        (void)scanner::scan_sequence(seq, config, options(tmp.path / "one"));
+    }
+    {
+        // More threads than this machine's cores: an arena of 5 slots.
+        tbb::task_arena five(5);
+        five.execute(
+            [&] { (void)scanner::scan_sequence(seq, config, options(tmp.path / "five")); });
+    }
+    const std::string all = read_text(tmp.path / "all" / "trajectory.txt");
+    EXPECT_EQ(read_text(tmp.path / "one" / "trajectory.txt"), all);
+    EXPECT_EQ(read_text(tmp.path / "five" / "trajectory.txt"), all);
 }
 
 TEST(ScannerCheckpoint, ResumeRefusesAMissingCorruptOrForeignCheckpoint) {
