@@ -47,6 +47,7 @@ Scanner::Scanner(const Intrinsics& K, const ScanConfig& config) : K_(K), config_
     config_.raycast.compute_color = config_.icp.color_weight > 0;
     config_.surfels.min_depth = config_.volume.min_depth;
     config_.surfels.max_depth = config_.volume.max_depth;
+    config_.surfels.predict_level = config_.raycast.level;  // --prediction-level: both backends
     if (config_.map == MapKind::kTsdf)
         map_ = std::make_unique<TsdfMap>(config_.volume, config_.raycast);
     else

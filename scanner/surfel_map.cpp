@@ -7,7 +7,9 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <istream>
 #include <limits>
+#include <ostream>
 #include <stdexcept>
 
 #include <tbb/blocked_range.h>
@@ -100,10 +102,13 @@ SurfelMap::SurfelMap(const SurfelConfig& config, const tsdf::VolumeConfig& mesh_
     : config_(config), mesh_volume_(mesh_volume) {
     if (!(config.max_distance > 0) || !(config.stable_confidence > 0) ||
         !(config.max_confidence >= config.stable_confidence) || config.unstable_window < 0 ||
-        !(config.min_cos_view > 0 && config.min_cos_view <= 1) || config.mesh_views < 1)
+        !(config.min_cos_view > 0 && config.min_cos_view <= 1) || config.mesh_views < 1 ||
+        config.integrate_level < 0 || config.integrate_level > 3 || config.predict_level < 0 ||
+        config.predict_level > 3)
         throw std::invalid_argument(
             "SurfelConfig: need max_distance > 0, 0 < stable_confidence <= max_confidence, "
-            "unstable_window >= 0, min_cos_view in (0, 1], mesh_views >= 1");
+            "unstable_window >= 0, min_cos_view in (0, 1], mesh_views >= 1, integrate_level "
+            "and predict_level in [0, 3]");
 }
 
 float SurfelMap::stable_threshold() const {
@@ -141,19 +146,34 @@ size_t SurfelMap::add_surfel(const Eigen::Vector3f& position, const Eigen::Vecto
     return i;
 }
 
-void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid, const Intrinsics& K,
-                          const Eigen::Isometry3d& T_world_camera) {
-    if (pyramid.levels.empty()) throw std::invalid_argument("SurfelMap::integrate: empty pyramid");
-    const PyramidLevel& L = pyramid.levels[0];
+void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
+                          const Intrinsics& K_frame, const Eigen::Isometry3d& T_world_camera) {
+    const int level = config_.integrate_level;
+    if (size_t(level) >= pyramid.levels.size())
+        throw std::invalid_argument("SurfelMap::integrate: integrate_level " +
+                                    std::to_string(level) + " but the pyramid has " +
+                                    std::to_string(pyramid.levels.size()) + " level(s)");
+    const PyramidLevel& L = pyramid.levels[size_t(level)];
+    const Intrinsics K = K_frame.level(level);
     if (L.vertices.width != K.width || L.vertices.height != K.height)
-        throw std::invalid_argument("SurfelMap::integrate: pyramid level 0 is " +
-                                    std::to_string(L.vertices.width) + "x" +
+        throw std::invalid_argument("SurfelMap::integrate: pyramid level " + std::to_string(level) +
+                                    " is " + std::to_string(L.vertices.width) + "x" +
                                     std::to_string(L.vertices.height) + ", camera " +
                                     std::to_string(K.width) + "x" + std::to_string(K.height));
-    const bool has_color = frame.color.width == K.width && frame.color.height == K.height;
+    const bool has_color =
+        frame.color.width == K_frame.width && frame.color.height == K_frame.height;
+    // The colour of a level pixel: the mean of its 2^level x 2^level block of the frame.
+    const int block = 1 << level;
+    auto color_at = [&](int u, int v) -> Eigen::Vector3f {
+        Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+        for (int y = v * block; y < (v + 1) * block; ++y)
+            for (int x = u * block; x < (u + 1) * block; ++x)
+                sum += frame.color(x, y).cast<float>();
+        return sum / float(block * block);
+    };
     ++time_;
     poses_.push_back(T_world_camera);
-    K_last_ = K;
+    K_last_ = K_frame;
     last_ = {};
 
     const int W = K.width, H = K.height;
@@ -306,7 +326,7 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid, const
                         wsum += w;
                         psum += w * (T_wc * pc);
                         nsum += w * n;
-                        if (has_color) csum += w * frame.color(x, y).cast<float>();
+                        if (has_color) csum += w * color_at(x, y);
                         rmin = std::min(rmin, surfel_radius(pc, nc, f, config_.min_cos_view));
                     }
                 }
@@ -332,8 +352,9 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid, const
     // 4. Addition: the unmatched, uncovered measurements become surfels, into free slots
     // first. The pixel list is gathered in order, so slots do not depend on the schedule.
     add_pixels_.clear();
-    for (size_t pix = 0; pix < npix; ++pix)
-        if (action_[pix] == kAdd) add_pixels_.push_back(uint32_t(pix));
+    if (growth_)  // the memory bound (Map::set_growth): without it nothing is added
+        for (size_t pix = 0; pix < npix; ++pix)
+            if (action_[pix] == kAdd) add_pixels_.push_back(uint32_t(pix));
     const size_t n_add = add_pixels_.size();
     const size_t reuse = std::min(n_add, free_.size());
     const size_t first_new = s_.size();
@@ -350,7 +371,8 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid, const
             s_.normal[i] = R_wc * nc;
             s_.radius[i] = surfel_radius(pc, nc, f, config_.min_cos_view);
             s_.confidence[i] = radial_weight(float(u), float(v), K, config_.radial_sigma);
-            s_.color[i] = has_color ? frame.color(u, v) : Rgb8(200, 200, 200);
+            s_.color[i] = has_color ? Rgb8((color_at(u, v).array() + 0.5f).cast<uint8_t>())
+                                    : Rgb8(200, 200, 200);
             s_.created[i] = s_.last_seen[i] = time_;
         }
     });
@@ -359,66 +381,73 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid, const
 }
 
 void SurfelMap::splat(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera, float threshold,
-                      float radius_scale, std::vector<uint64_t>& zbuf,
-                      std::vector<uint64_t>& pick) const {
+                      float radius_scale, std::vector<uint64_t>& zbuf, std::vector<uint64_t>& pick,
+                      HitLists& hits) const {
     const int W = K.width, H = K.height;
     fill_empty(zbuf, size_t(W) * size_t(H));
     fill_empty(pick, size_t(W) * size_t(H));
+    for (auto& list : hits) list.clear();
     const Eigen::Isometry3f T_cw = T_world_camera.cast<float>().inverse();
     const Eigen::Matrix3f R_cw = T_cw.linear();
     const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
     const float zmin = config_.min_depth, zmax = config_.max_depth + config_.max_distance;
     // Surface splatting (Keller sec. 3: surfels rendered as disks): each stable surfel in the
-    // frustum covers the pixels whose ray meets its disk. fn(pixel, depth, lateral^2 / r^2,
-    // slot) is called for every such hit.
-    auto for_each_hit = [&](auto&& fn) {
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, s_.size(), kGrain), [&](const auto& r) {
-            for (size_t i = r.begin(); i != r.end(); ++i) {
-                if (s_.confidence[i] < threshold) continue;  // also skips free slots (0)
-                const Eigen::Vector3f p = T_cw * s_.position[i];
-                if (p.z() < zmin || p.z() > zmax) continue;
-                const Eigen::Vector3f n = R_cw * s_.normal[i];
-                const float np = n.dot(p);
-                if (np >= 0) continue;  // back face
-                const float rad = radius_scale * s_.radius[i], inv_r2 = 1.0f / (rad * rad);
-                // The disk's extent along the image axes: r sqrt(1 - n_x^2) and r sqrt(1 - n_y^2)
-                // (a tilted disk is narrow across its tilt), 10 % added for perspective.
-                const float u0 = fx * p.x() / p.z() + cx, v0 = fy * p.y() / p.z() + cy;
-                const float ex = std::sqrt(std::max(1.0f - n.x() * n.x(), 0.0f));
-                const float ey = std::sqrt(std::max(1.0f - n.y() * n.y(), 0.0f));
-                const float ru = std::min(1.1f * fx * rad * ex / p.z(), 8.0f);
-                const float rv = std::min(1.1f * fy * rad * ey / p.z(), 8.0f);
-                const int ua = std::max(int(std::ceil(u0 - ru)), 0),
-                          ub = std::min(int(std::floor(u0 + ru)), W - 1);
-                const int va = std::max(int(std::ceil(v0 - rv)), 0),
-                          vb = std::min(int(std::floor(v0 + rv)), H - 1);
-                for (int y = va; y <= vb; ++y) {
-                    const float dy = (float(y) - cy) / fy;
-                    for (int x = ua; x <= ub; ++x) {
-                        // The ray (dx, dy, 1) meets the surfel's plane n . q = n . p at depth z.
-                        const Eigen::Vector3f d((float(x) - cx) / fx, dy, 1.0f);
-                        const float nd = n.dot(d);
-                        if (nd >= -1e-3f) continue;  // grazing: no stable intersection
-                        const float z = np / nd;
-                        const float lateral2 = (d * z - p).squaredNorm() * inv_r2;
-                        if (lateral2 > 1.0f) continue;
-                        fn(size_t(y) * W + x, z, lateral2, uint32_t(i));
-                    }
+    // frustum covers the pixels whose ray meets its disk. Pass 1 keeps the nearest hit per
+    // pixel and records every hit (a few per surfel), so pass 2 reads the hits instead of
+    // visiting the whole map again.
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, s_.size(), kGrain), [&](const auto& r) {
+        auto& local = hits.local();
+        for (size_t i = r.begin(); i != r.end(); ++i) {
+            if (s_.confidence[i] < threshold) continue;  // also skips free slots (0)
+            const Eigen::Vector3f p = T_cw * s_.position[i];
+            if (p.z() < zmin || p.z() > zmax) continue;
+            const Eigen::Vector3f n = R_cw * s_.normal[i];
+            const float np = n.dot(p);
+            if (np >= 0) continue;  // back face
+            const float rad = radius_scale * s_.radius[i], inv_r2 = 1.0f / (rad * rad);
+            // The disk's extent along the image axes: r sqrt(1 - n_x^2) and r sqrt(1 - n_y^2)
+            // (a tilted disk is narrow across its tilt), 10 % added for perspective.
+            const float u0 = fx * p.x() / p.z() + cx, v0 = fy * p.y() / p.z() + cy;
+            const float ex = std::sqrt(std::max(1.0f - n.x() * n.x(), 0.0f));
+            const float ey = std::sqrt(std::max(1.0f - n.y() * n.y(), 0.0f));
+            const float ru = std::min(1.1f * fx * rad * ex / p.z(), 8.0f);
+            const float rv = std::min(1.1f * fy * rad * ey / p.z(), 8.0f);
+            const int ua = std::max(int(std::ceil(u0 - ru)), 0),
+                      ub = std::min(int(std::floor(u0 + ru)), W - 1);
+            const int va = std::max(int(std::ceil(v0 - rv)), 0),
+                      vb = std::min(int(std::floor(v0 + rv)), H - 1);
+            for (int y = va; y <= vb; ++y) {
+                const float dy = (float(y) - cy) / fy;
+                for (int x = ua; x <= ub; ++x) {
+                    // The ray (dx, dy, 1) meets the surfel's plane n . q = n . p at depth z.
+                    const Eigen::Vector3f d((float(x) - cx) / fx, dy, 1.0f);
+                    const float nd = n.dot(d);
+                    if (nd >= -1e-3f) continue;  // grazing: no stable intersection
+                    const float z = np / nd;
+                    const float lateral2 = (d * z - p).squaredNorm() * inv_r2;
+                    if (lateral2 > 1.0f) continue;
+                    const uint32_t pix = uint32_t(y * W + x);
+                    atomic_min(zbuf[pix], make_key(z, uint32_t(i)));
+                    local.push_back({pix, uint32_t(i), z, lateral2});
                 }
             }
-        });
-    };
-    // Pass 1: the nearest hit per pixel. Pass 2: of the hits within the noise band behind it,
-    // the surfel whose centre is nearest the ray. Taking the nearest hit itself would pick,
-    // of the several overlapping disks per pixel, the one that noise or tilt puts in front:
-    // a bias towards the camera that measurably degraded tracking (docs/SURFELS.md).
-    for_each_hit(
-        [&](size_t pix, float z, float, uint32_t i) { atomic_min(zbuf[pix], make_key(z, i)); });
-    for_each_hit([&](size_t pix, float z, float lateral2, uint32_t i) {
-        const float front = key_depth(zbuf[pix]);
-        if (z <= front + config_.max_distance + 3.0f * axial_sigma(front))
-            atomic_min(pick[pix], make_key(lateral2, i));
+        }
     });
+    // Pass 2: of the hits within the noise band behind the nearest, the surfel whose centre is
+    // nearest the ray. Taking the nearest hit itself would pick, of the several overlapping
+    // disks per pixel, the one that noise or tilt puts in front: a bias towards the camera that
+    // measurably degraded tracking (docs/SURFELS.md). Atomic minima: the result does not
+    // depend on which thread recorded which hit.
+    for (const auto& list : hits) {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, list.size(), kGrain), [&](const auto& r) {
+            for (size_t k = r.begin(); k != r.end(); ++k) {
+                const Hit& h = list[k];
+                const float front = key_depth(zbuf[h.pixel]);
+                if (h.z <= front + config_.max_distance + 3.0f * axial_sigma(front))
+                    atomic_min(pick[h.pixel], make_key(h.lateral2, h.slot));
+            }
+        });
+    }
 }
 
 float SurfelMap::hit_depth(uint32_t slot, const Intrinsics& K, const Eigen::Isometry3f& T_cw, int u,
@@ -429,9 +458,12 @@ float SurfelMap::hit_depth(uint32_t slot, const Intrinsics& K, const Eigen::Isom
     return n.dot(p) / n.dot(d);
 }
 
-void SurfelMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
+void SurfelMap::predict(const Intrinsics& K_frame, const Eigen::Isometry3d& T_world_camera,
                         raycast::Prediction& out) {
-    splat(K, T_world_camera, stable_threshold(), config_.predict_radius_scale, zbuf_, pick_);
+    // At predict_level the prediction has K_frame.level(predict_level) and images of that size,
+    // as the TSDF raycast's (the tracker projects into prediction.K).
+    const Intrinsics K = K_frame.level(config_.predict_level);
+    splat(K, T_world_camera, stable_threshold(), config_.predict_radius_scale, zbuf_, pick_, hits_);
     out.reset(K, T_world_camera);
     const Eigen::Isometry3f T_wc = T_world_camera.cast<float>();
     const Eigen::Isometry3f T_cw = T_wc.inverse();
@@ -464,7 +496,8 @@ void SurfelMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_ca
 void SurfelMap::render(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
                        DepthImage& depth, ColorImage* color) const {
     std::vector<uint64_t> zbuf, pick;
-    splat(K, T_world_camera, config_.stable_confidence, 1.0f, zbuf, pick);
+    HitLists hits;
+    splat(K, T_world_camera, config_.stable_confidence, 1.0f, zbuf, pick, hits);
     resize_image(depth, K);
     if (color) resize_image(*color, K);
     const Eigen::Isometry3f T_cw = T_world_camera.cast<float>().inverse();
@@ -557,6 +590,147 @@ MapExportResult SurfelMap::export_to(const MapExportOptions& options) const {
         r.files.insert(r.files.end(), {"mesh.ply", "mesh.glb"});
     }
     return r;
+}
+
+namespace {
+
+// Checkpoint format: magic, version, then fixed-size fields and counted arrays, all raw
+// (native little-endian, as the PLY writer). Version 1.
+constexpr char kStateMagic[8] = {'v', 's', 'c', 'n', 's', 'u', 'r', 'f'};
+constexpr uint32_t kStateVersion = 1;
+static_assert(std::endian::native == std::endian::little, "checkpoints assume little endian");
+static_assert(sizeof(Eigen::Vector3f) == 12 && sizeof(Rgb8) == 3, "packed Eigen vectors");
+
+void put_raw(std::ostream& os, const void* p, size_t n) {
+    os.write(static_cast<const char*>(p), std::streamsize(n));
+}
+template <class T>
+void put(std::ostream& os, const T& value) {
+    put_raw(os, &value, sizeof(T));
+}
+template <class T>
+void put_vector(std::ostream& os, const std::vector<T>& v) {
+    put(os, uint64_t(v.size()));
+    put_raw(os, v.data(), v.size() * sizeof(T));
+}
+
+void get_raw(std::istream& is, void* p, size_t n, const char* what) {
+    is.read(static_cast<char*>(p), std::streamsize(n));
+    if (!is || size_t(is.gcount()) != n)
+        throw std::runtime_error(std::string("surfel map state truncated (reading ") + what + ")");
+}
+template <class T>
+T get(std::istream& is, const char* what) {
+    T value;
+    get_raw(is, &value, sizeof(T), what);
+    return value;
+}
+/// A counted array, read in chunks so that a garbage count fails on the stream's end rather
+/// than allocating what the count claims.
+template <class T>
+void get_vector(std::istream& is, std::vector<T>& v, uint64_t expected, const char* what) {
+    const uint64_t n = get<uint64_t>(is, what);
+    if (expected != ~uint64_t(0) && n != expected)
+        throw std::runtime_error(std::string("surfel map state: ") + what + " has " +
+                                 std::to_string(n) + " entries, expected " +
+                                 std::to_string(expected));
+    if (n > (uint64_t(1) << 32))
+        throw std::runtime_error(std::string("surfel map state: implausible count of ") + what +
+                                 ": " + std::to_string(n));
+    v.clear();
+    constexpr uint64_t kChunk = uint64_t(1) << 20;
+    for (uint64_t done = 0; done < n;) {
+        const uint64_t k = std::min(kChunk, n - done);
+        v.resize(size_t(done + k));
+        get_raw(is, v.data() + done, size_t(k) * sizeof(T), what);
+        done += k;
+    }
+}
+
+}  // namespace
+
+void SurfelMap::save_state(std::ostream& os) const {
+    put_raw(os, kStateMagic, sizeof(kStateMagic));
+    put(os, kStateVersion);
+    put(os, int32_t(time_));
+    put(os, K_last_.fx);
+    put(os, K_last_.fy);
+    put(os, K_last_.cx);
+    put(os, K_last_.cy);
+    put(os, int32_t(K_last_.width));
+    put(os, int32_t(K_last_.height));
+    for (size_t v : {last_.updated, last_.added, last_.removed_unstable, last_.removed_free_space})
+        put(os, uint64_t(v));
+    put_vector(os, s_.position);
+    put_vector(os, s_.normal);
+    put_vector(os, s_.radius);
+    put_vector(os, s_.confidence);
+    put_vector(os, s_.color);
+    put_vector(os, s_.created);
+    put_vector(os, s_.last_seen);
+    put_vector(os, free_);
+    put(os, uint64_t(poses_.size()));
+    for (const auto& T : poses_) put_raw(os, T.matrix().data(), 16 * sizeof(double));
+    put_raw(os, kStateMagic, sizeof(kStateMagic));  // end mark: catches a misaligned read
+    if (!os) throw std::runtime_error("SurfelMap::save_state: write failed");
+}
+
+void SurfelMap::load_state(std::istream& is) {
+    char magic[8];
+    get_raw(is, magic, sizeof(magic), "header");
+    if (!std::equal(magic, magic + 8, kStateMagic))
+        throw std::runtime_error("not a surfel map state (bad magic)");
+    const auto version = get<uint32_t>(is, "header");
+    if (version != kStateVersion)
+        throw std::runtime_error("surfel map state version " + std::to_string(version) +
+                                 ", this build reads " + std::to_string(kStateVersion));
+    // Everything goes into locals first: on an exception this map stays as it was.
+    const auto time = get<int32_t>(is, "frame count");
+    Intrinsics K;
+    K.fx = get<double>(is, "camera");
+    K.fy = get<double>(is, "camera");
+    K.cx = get<double>(is, "camera");
+    K.cy = get<double>(is, "camera");
+    K.width = get<int32_t>(is, "camera");
+    K.height = get<int32_t>(is, "camera");
+    SurfelFrameStats last;
+    last.updated = get<uint64_t>(is, "frame stats");
+    last.added = get<uint64_t>(is, "frame stats");
+    last.removed_unstable = get<uint64_t>(is, "frame stats");
+    last.removed_free_space = get<uint64_t>(is, "frame stats");
+    SurfelArrays s;
+    get_vector(is, s.position, ~uint64_t(0), "positions");
+    const uint64_t n = s.position.size();
+    get_vector(is, s.normal, n, "normals");
+    get_vector(is, s.radius, n, "radii");
+    get_vector(is, s.confidence, n, "confidences");
+    get_vector(is, s.color, n, "colours");
+    get_vector(is, s.created, n, "creation frames");
+    get_vector(is, s.last_seen, n, "last-seen frames");
+    std::vector<uint32_t> free_list;
+    get_vector(is, free_list, ~uint64_t(0), "free list");
+    const auto n_poses = get<uint64_t>(is, "poses");
+    if (time < 0 || n_poses != uint64_t(time) || free_list.size() > n)
+        throw std::runtime_error("surfel map state inconsistent: " + std::to_string(time) +
+                                 " frames, " + std::to_string(n_poses) + " poses, " +
+                                 std::to_string(free_list.size()) + " free of " +
+                                 std::to_string(n) + " slots");
+    for (uint32_t slot : free_list)
+        if (slot >= n || s.confidence[slot] != 0)
+            throw std::runtime_error("surfel map state: free slot " + std::to_string(slot) +
+                                     " is out of range or live");
+    std::vector<Eigen::Isometry3d> poses(n_poses);
+    for (auto& T : poses) get_raw(is, T.matrix().data(), 16 * sizeof(double), "poses");
+    get_raw(is, magic, sizeof(magic), "end mark");
+    if (!std::equal(magic, magic + 8, kStateMagic))
+        throw std::runtime_error("surfel map state: bad end mark");
+
+    s_ = std::move(s);
+    free_ = std::move(free_list);
+    time_ = time;
+    poses_ = std::move(poses);
+    K_last_ = K;
+    last_ = last;
 }
 
 MapStatistics SurfelMap::statistics() const {

@@ -39,6 +39,13 @@ struct SurfelConfig {
     /// (splatting costs about the disks' area) at the price of a few holes, which tracking
     /// tolerates; the mesh export's renders always use the full radius (no holes).
     float predict_radius_scale = 0.71f;
+    /// Pyramid level the surfels are made from: 0 = one surfel per pixel; 1 = per 2x2 block
+    /// (the level's block-averaged depth), a quarter of the surfels at twice the radius, still
+    /// finer than the default 1 cm voxels. Every pass costs about the surfel or pixel count.
+    int integrate_level = 1;
+    /// Pyramid level of the prediction (as raycast::RaycastConfig::level): its K is
+    /// K.level(predict_level) and its images are that size.
+    int predict_level = 1;
     /// Mesh export: at most this many poses of the fused frames (evenly spaced) are rendered
     /// from the surfels and integrated into a TSDF, which marching cubes then meshes.
     int mesh_views = 60;
@@ -79,10 +86,14 @@ class SurfelMap final : public Map {
     explicit SurfelMap(const SurfelConfig& config = {}, const tsdf::VolumeConfig& mesh_volume = {});
 
     [[nodiscard]] MapKind kind() const override { return MapKind::kSurfels; }
-    /// Uses pyramid level 0 (the filtered depth's vertex and normal maps) and the frame's
-    /// colour; the raw depth is not used.
+    /// Uses pyramid level integrate_level (the filtered depth's vertex and normal maps there)
+    /// and the frame's colour (block-averaged to that level); the raw depth is not used. With
+    /// growth() off, unmatched measurements add no surfel (not even into free slots); updates and
+    /// removals go on.
     void integrate(const Frame& frame, const FramePyramid& pyramid, const Intrinsics& K,
                    const Eigen::Isometry3d& T_world_camera) override;
+    /// `K` is the frame's camera; the prediction is rendered at K.level(predict_level) and
+    /// `out.K` says so (the images are that size), as the TSDF backend's raycast at a level.
     void predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
                  raycast::Prediction& out) override;
     /// surfels.ply (binary: x y z nx ny nz red green blue radius confidence) and surfels.glb
@@ -91,6 +102,14 @@ class SurfelMap final : public Map {
     /// a tsdf::Volume, marching cubes at options.mesh_min_weight.
     MapExportResult export_to(const MapExportOptions& options) const override;
     [[nodiscard]] MapStatistics statistics() const override;
+
+    /// Checkpoint: a header (magic "vscnsurf", version 1), then every array, the free list
+    /// in its order, the frame count, the fused poses, the last camera and frame counts, as
+    /// raw little-endian binary. A map of the same SurfelConfig that loads it continues
+    /// bit-identically. load_state() throws std::runtime_error on a wrong header, a truncated
+    /// stream or inconsistent counts, and then leaves this map unchanged.
+    void save_state(std::ostream& os) const override;
+    void load_state(std::istream& is) override;
 
     /// The stable surfels rendered from a pose (what the mesh export integrates): depth 0
     /// where no surfel; colour may be null.
@@ -113,10 +132,17 @@ class SurfelMap final : public Map {
   private:
     /// The confidence threshold of a stable surfel at this time.
     [[nodiscard]] float stable_threshold() const;
+    struct Hit {  ///< one pixel a splatted disk covers
+        uint32_t pixel, slot;
+        float z, lateral2;  ///< depth of the ray-plane intersection; (lateral / radius)^2
+    };
+    using HitLists = tbb::enumerable_thread_specific<std::vector<Hit>>;
     /// Splats the surfels of confidence >= threshold; `pick` gets per pixel the key of the
-    /// surfel it shows (kEmpty where none), `zbuf` is the nearest-hit work buffer.
+    /// surfel it shows (kEmpty where none), `zbuf` is the nearest-hit work buffer, `hits` the
+    /// per-thread hit lists that pass 2 reads.
     void splat(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera, float threshold,
-               float radius_scale, std::vector<uint64_t>& zbuf, std::vector<uint64_t>& pick) const;
+               float radius_scale, std::vector<uint64_t>& zbuf, std::vector<uint64_t>& pick,
+               HitLists& hits) const;
     /// Depth at which pixel (u, v)'s ray meets the plane of surfel `slot`.
     [[nodiscard]] float hit_depth(uint32_t slot, const Intrinsics& K, const Eigen::Isometry3f& T_cw,
                                   int u, int v) const;
@@ -139,6 +165,7 @@ class SurfelMap final : public Map {
     };
     std::vector<CachedSurfel> cache_;    ///< per pixel: the index map's surfel
     std::vector<uint64_t> zbuf_, pick_;  ///< prediction splat buffers
+    HitLists hits_;
     tbb::enumerable_thread_specific<std::vector<uint32_t>> removed_;
 };
 

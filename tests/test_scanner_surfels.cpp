@@ -4,9 +4,12 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
+#include <tbb/task_arena.h>
 #include <nlohmann/json.hpp>
 
 #include "datasets/evaluate.hpp"
@@ -14,6 +17,7 @@
 #include "io/mesh_io.hpp"
 #include "scanner/scan.hpp"
 #include "scanner/surfel_map.hpp"
+#include "scanner/tsdf_map.hpp"
 #include "temp_dir.hpp"
 
 using namespace vscan;
@@ -40,9 +44,9 @@ Frame wall(const Intrinsics& K, float z) {
     return f;
 }
 
-scanner::FramePyramid pyramid_of(const Frame& f, const Intrinsics& K) {
+scanner::FramePyramid pyramid_of(const Frame& f, const Intrinsics& K, int levels = 1) {
     scanner::PreprocessConfig pc;
-    pc.levels = 1;
+    pc.levels = levels;
     return scanner::preprocess(f.depth, K, pc);
 }
 
@@ -57,10 +61,41 @@ size_t valid_measurements(const scanner::FramePyramid& p) {
 scanner::SurfelConfig unit_weights() {
     scanner::SurfelConfig c;
     c.radial_sigma = 0;
+    c.integrate_level = c.predict_level = 0;  // one surfel per pixel of the one-level pyramid
     return c;
 }
 
 const Eigen::Isometry3d kIdentity = Eigen::Isometry3d::Identity();
+
+/// The 60-frame synthetic default (written once per build directory).
+fs::path synth_60() {
+    const fs::path seq = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_60";
+    if (!fs::exists(seq / "groundtruth.txt")) {
+        datasets::SynthConfig config;
+        config.frames = 60;
+        config.seed = 1;
+        datasets::write_synthetic_sequence(seq.string(), config);
+    }
+    return seq;
+}
+
+std::string state_of(const scanner::Map& map) {
+    std::ostringstream os(std::ios::binary);
+    map.save_state(os);
+    return os.str();
+}
+
+void load_from(scanner::Map& map, const std::string& bytes) {
+    std::istringstream is(bytes, std::ios::binary);
+    map.load_state(is);
+}
+
+/// Byte-exact equality of two predictions (NaN invalid points compare equal as bytes).
+template <class T>
+bool same_bytes(const Image<T>& a, const Image<T>& b) {
+    return a.width == b.width && a.height == b.height && a.data.size() == b.data.size() &&
+           std::memcmp(a.data.data(), b.data.data(), a.data.size() * sizeof(T)) == 0;
+}
 
 }  // namespace
 
@@ -221,6 +256,59 @@ TEST(SurfelMap, PredictsAKnownPlane) {
     EXPECT_NEAR(depth(32, 24), 0.95f, 1e-5f);
 }
 
+TEST(SurfelMap, DefaultLevelsFuseAndPredictAtHalfResolution) {
+    // The defaults: surfels from pyramid level 1 (one per 2x2 block, twice the radius) and the
+    // prediction at K.level(1), laid out as the TSDF raycast's at level 1.
+    auto K = small_camera();
+    K.fx = K.fy = 100;  // 128 x 96, level 1 is 64 x 48
+    K.cx = 63.5;
+    K.cy = 47.5;
+    K.width = 128;
+    K.height = 96;
+    const Frame f = wall(K, 1.0f);
+    const auto p = pyramid_of(f, K, 2);
+    auto config = scanner::SurfelConfig{};
+    config.radial_sigma = 0;
+    ASSERT_EQ(config.integrate_level, 1);
+    ASSERT_EQ(config.predict_level, 1);
+    SurfelMap map(config);
+    map.integrate(f, p, K, kIdentity);
+    size_t valid1 = 0;
+    for (size_t k = 0; k < p.levels[1].vertices.size(); ++k)
+        valid1 += valid(p.levels[1].vertices.data[k]) && valid(p.levels[1].normals.data[k]);
+    EXPECT_EQ(map.live_count(), valid1);
+    const Intrinsics K1 = K.level(1);
+    const auto& s = map.surfels();
+    for (size_t i = 0; i < s.size(); ++i) {
+        const float cos_view = std::abs(s.position[i].normalized().z());
+        EXPECT_NEAR(s.radius[i], std::sqrt(2.0f) * 1.0f / float(K1.fx) / cos_view, 1e-5f);
+        EXPECT_EQ(s.color[i], Rgb8(100, 150, 200));  // the 2x2 block's mean colour
+    }
+    for (int k = 0; k < 2; ++k) map.integrate(f, p, K, kIdentity);
+    EXPECT_EQ(map.live_count(), valid1) << "one layer";
+
+    Eigen::Isometry3d T = kIdentity;
+    T.translation() = Eigen::Vector3d(0, 0, 0.05);
+    raycast::Prediction pred;
+    map.predict(K, T, pred);
+    EXPECT_EQ(pred.K.width, K1.width);
+    EXPECT_EQ(pred.K.height, K1.height);
+    EXPECT_DOUBLE_EQ(pred.K.fx, K1.fx);
+    EXPECT_DOUBLE_EQ(pred.K.cx, K1.cx);
+    EXPECT_EQ(pred.vertices.width, K1.width);
+    EXPECT_EQ(pred.depth.height, K1.height);
+    size_t hits = 0;
+    for (int v = 4; v < K1.height - 4; ++v)
+        for (int u = 4; u < K1.width - 4; ++u) {
+            if (!valid(pred.vertices(u, v))) continue;
+            ++hits;
+            EXPECT_NEAR(pred.depth(u, v), 0.95f, 1e-5f);
+            const Eigen::Vector3f ray = K1.backproject(float(u), float(v), 0.95f);
+            EXPECT_NEAR(pred.vertices(u, v).x(), ray.x(), 1e-5f);
+        }
+    EXPECT_GE(hits, size_t(0.9 * (K1.width - 8) * (K1.height - 8)));
+}
+
 TEST(SurfelMap, WritesSurfelPlyGltfPointsAndAFusedMesh) {
     const auto K = small_camera();
     const Frame f = wall(K, 1.0f);
@@ -261,19 +349,149 @@ TEST(SurfelMap, WritesSurfelPlyGltfPointsAndAFusedMesh) {
     EXPECT_GE(map.statistics().memory_bytes, map.live_count() * 43);
 }
 
+TEST(SurfelMap, CheckpointContinuesBitIdentically) {
+    const TumSequence seq(synth_60().string());
+    const auto gt = read_trajectory((synth_60() / "groundtruth.txt").string());
+    ASSERT_GE(gt.size(), 12u);
+    const Intrinsics& K = seq.intrinsics();
+    auto config = scanner::SurfelConfig{};
+    config.unstable_window = 2;  // removals within a few frames: a non-empty free list
+    SurfelMap a(config);
+    raycast::Prediction pa, pb;
+    const int k = 6, n = 12;
+    std::vector<Frame> frames;
+    std::vector<scanner::FramePyramid> pyramids;
+    for (int i = 0; i < n; ++i) {
+        frames.push_back(seq.load(size_t(i)));
+        pyramids.push_back(pyramid_of(frames.back(), K, 3));  // as the scanner's
+    }
+    for (int i = 0; i < k; ++i) {
+        a.integrate(frames[i], pyramids[i], K, gt[i].T_world_camera);
+        a.predict(K, gt[i].T_world_camera, pa);
+    }
+    ASSERT_LT(a.live_count(), a.surfels().size()) << "the free list is exercised";
+    const std::string saved = state_of(a);
+
+    SurfelMap b(config);
+    load_from(b, saved);
+    EXPECT_EQ(state_of(b), saved) << "round trip";
+    EXPECT_EQ(b.frames_fused(), k);
+    EXPECT_EQ(b.live_count(), a.live_count());
+
+    size_t reused = 0;
+    for (int i = k; i < n; ++i) {
+        const size_t free_before = a.surfels().size() - a.live_count();
+        a.integrate(frames[i], pyramids[i], K, gt[i].T_world_camera);
+        b.integrate(frames[i], pyramids[i], K, gt[i].T_world_camera);
+        reused += std::min(free_before, a.last_frame().added);
+        a.predict(K, gt[i].T_world_camera, pa);
+        b.predict(K, gt[i].T_world_camera, pb);
+        EXPECT_TRUE(same_bytes(pa.vertices, pb.vertices)) << "frame " << i;
+        EXPECT_TRUE(same_bytes(pa.normals, pb.normals)) << "frame " << i;
+        EXPECT_TRUE(same_bytes(pa.depth, pb.depth)) << "frame " << i;
+        EXPECT_TRUE(same_bytes(pa.color, pb.color)) << "frame " << i;
+    }
+    EXPECT_GT(reused, 0u) << "freed slots were reused after the checkpoint";
+    // Every array, the free list's order, the frame count and poses: the whole state.
+    EXPECT_EQ(state_of(b), state_of(a));
+    const auto& sa = a.surfels();
+    const auto& sb = b.surfels();
+    ASSERT_EQ(sa.size(), sb.size());
+    EXPECT_EQ(std::memcmp(sa.position.data(), sb.position.data(), sa.size() * 12), 0);
+    EXPECT_EQ(sa.confidence, sb.confidence);
+    EXPECT_EQ(sa.radius, sb.radius);
+    EXPECT_EQ(sa.last_seen, sb.last_seen);
+}
+
+TEST(SurfelMap, ResultsDoNotDependOnTheThreadCount) {
+    const TumSequence seq(synth_60().string());
+    const auto gt = read_trajectory((synth_60() / "groundtruth.txt").string());
+    const Intrinsics& K = seq.intrinsics();
+    auto config = scanner::SurfelConfig{};
+    config.unstable_window = 2;
+    auto run = [&](int threads, raycast::Prediction& pred) {
+        SurfelMap map(config);
+        tbb::task_arena arena(threads);
+        arena.execute([&] {
+            for (int i = 0; i < 8; ++i) {
+                const Frame f = seq.load(size_t(i));
+                map.integrate(f, pyramid_of(f, K, 3), K, gt[size_t(i)].T_world_camera);
+                map.predict(K, gt[size_t(i)].T_world_camera, pred);
+            }
+        });
+        return state_of(map);
+    };
+    raycast::Prediction p1, p4;
+    const std::string one = run(1, p1);
+    EXPECT_EQ(run(4, p4), one);
+    EXPECT_TRUE(same_bytes(p1.vertices, p4.vertices));
+    EXPECT_TRUE(same_bytes(p1.normals, p4.normals));
+    EXPECT_TRUE(same_bytes(p1.color, p4.color));
+}
+
+TEST(SurfelMap, LoadStateRejectsTruncatedAndForeignStreams) {
+    const auto K = small_camera();
+    const Frame f = wall(K, 1.0f);
+    const auto p = pyramid_of(f, K);
+    SurfelMap a(unit_weights());
+    for (int i = 0; i < 3; ++i) a.integrate(f, p, K, kIdentity);
+    const std::string saved = state_of(a);
+
+    SurfelMap b(unit_weights());
+    b.add_surfel({0, 0, 1}, {0, 0, -1}, 0.01f, 5.0f);
+    const std::string before = state_of(b);
+    // Cut anywhere: in the header, the counts, the arrays, the poses, the end mark.
+    for (size_t cut : {size_t(0), size_t(5), size_t(12), size_t(40), size_t(100), saved.size() / 2,
+                       saved.size() - 200, saved.size() - 1})
+        EXPECT_THROW(load_from(b, saved.substr(0, cut)), std::runtime_error) << "cut at " << cut;
+    std::string garbage(saved.size(), '\0');
+    for (size_t i = 0; i < garbage.size(); ++i) garbage[i] = char((i * 2654435761u) >> 13);
+    EXPECT_THROW(load_from(b, garbage), std::runtime_error);
+    // The right header but a corrupted count: fails on the stream's end, without allocating
+    // what the count claims.
+    std::string bad_count = saved;
+    const uint64_t huge = uint64_t(1) << 31;
+    std::memcpy(bad_count.data() + 8 + 4 + 4 + 32 + 8 + 32, &huge, 8);
+    EXPECT_THROW(load_from(b, bad_count), std::runtime_error);
+    // Another backend's state.
+    scanner::TsdfMap tsdf(tsdf::VolumeConfig{}, raycast::RaycastConfig{});
+    EXPECT_THROW(load_from(b, state_of(tsdf)), std::runtime_error);
+    EXPECT_EQ(state_of(b), before) << "a failed load leaves the map unchanged";
+}
+
+TEST(SurfelMap, WithoutGrowthNothingIsAddedButUpdatesAndRemovalsGoOn) {
+    const auto K = small_camera();
+    const Frame f = wall(K, 1.0f);
+    const auto p = pyramid_of(f, K);
+    SurfelMap map(unit_weights());
+    map.integrate(f, p, K, kIdentity);
+    const size_t n = map.live_count();
+    ASSERT_GT(n, 2000u);
+    map.set_growth(false);
+    EXPECT_FALSE(map.growth());
+    // A stable surfel floating in front of the wall: free space, removed even without growth.
+    map.add_surfel({0, 0, 0.5f}, {0, 0, -1}, 0.01f, 10.0f);
+    // Moved 10 cm sideways (5 pixels at 1 m): a new strip of wall comes into view.
+    Eigen::Isometry3d T = kIdentity;
+    T.translation() = Eigen::Vector3d(0.1, 0, 0);
+    map.integrate(f, p, K, T);
+    EXPECT_EQ(map.last_frame().added, 0u);
+    EXPECT_GT(map.last_frame().updated, n / 2);
+    EXPECT_EQ(map.last_frame().removed_free_space, 1u);
+    EXPECT_EQ(map.live_count(), n);
+    // Growth back on: the strip is added.
+    map.set_growth(true);
+    map.integrate(f, p, K, T);
+    EXPECT_GE(map.last_frame().added, size_t(4 * (K.height - 4)));
+}
+
 // One test: ctest runs each test in its own process.
 TEST(SurfelScan, SyntheticDefaultMeetsTheAccuracyBounds) {
-    const fs::path seq = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_60";
-    if (!fs::exists(seq / "groundtruth.txt")) {
-        datasets::SynthConfig config;
-        config.frames = 60;
-        config.seed = 1;
-        datasets::write_synthetic_sequence(seq.string(), config);
-    }
+    const fs::path seq = synth_60();
     test_util::TempDir out("surfel_scan");
     scanner::ScanConfig config;
     config.map = scanner::MapKind::kSurfels;
-    config.surfels.mesh_views = 20;  // keeps the test fast
+    config.surfels.mesh_views = 12;  // keeps the test fast
     scanner::ScanOptions opt;
     opt.output_dir = out.path.string();
     const auto summary = scanner::scan_sequence(TumSequence(seq.string()), config, opt);
@@ -302,7 +520,7 @@ TEST(SurfelScan, SyntheticDefaultMeetsTheAccuracyBounds) {
     const auto j = nlohmann::json::parse(in);
     EXPECT_EQ(j["map"]["backend"], "surfels");
     EXPECT_EQ(j["map"]["surfels"].get<size_t>(), summary.map_surfels);
-    EXPECT_GT(summary.map_surfels, 100000u);
+    EXPECT_GT(summary.map_surfels, 30000u);  // one per 2x2 pixels: about 65 000
     for (const char* f : {"trajectory.txt", "mesh.ply", "mesh.glb", "surfels.ply", "surfels.glb"})
         EXPECT_TRUE(fs::exists(out.path / f)) << f;
     EXPECT_FALSE(fs::exists(out.path / "map.vdb"));
