@@ -94,6 +94,35 @@ TEST(TsdfVolume, TiltedPlaneZeroCrossing) {
     }
 }
 
+TEST(TsdfVolume, LeafSearchIsTheSameWhenTheFrustumBoxIsTooLargeForABitmap) {
+    // The leaf search marks touched leaves in a bitmap over the frustum's box of leaf cells, and
+    // falls back to a sorted list when that box is too large (here: max_depth 1000 m). Every
+    // depth is within both ranges, so both volumes must come out voxel for voxel the same.
+    const Intrinsics K = make_intrinsics(640, 480, 525);
+    const Eigen::Vector3d n = Eigen::Vector3d(0.4, -0.25, -1.0).normalized();
+    const Eigen::Vector3d on_plane(0.05, -0.02, 1.8);
+    VolumeConfig far_config;
+    far_config.max_depth = 1000.0f;
+    Volume bitmap, list(far_config);
+    for (const auto& eye : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.2, 0.1, 0.1)}) {
+        const auto T = look_at(eye, on_plane);
+        const auto depth = render_depth(test::plane(n, n.dot(on_plane)), K, T);
+        const IntegrateStats a = bitmap.integrate(depth, {}, K, T);
+        const IntegrateStats b = list.integrate(depth, {}, K, T);
+        EXPECT_GT(a.leaves_touched, 100u);
+        EXPECT_EQ(a.leaves_touched, b.leaves_touched);
+        EXPECT_EQ(a.leaves_new, b.leaves_new);
+    }
+    ASSERT_EQ(bitmap.leaf_count(), list.leaf_count());
+    ASSERT_EQ(bitmap.tsdf->activeVoxelCount(), list.tsdf->activeVoxelCount());
+    auto other = list.tsdf->getConstAccessor();
+    for (auto it = bitmap.tsdf->cbeginValueOn(); it; ++it) {
+        float v = 0;
+        ASSERT_TRUE(other.probeValue(it.getCoord(), v)) << it.getCoord();
+        ASSERT_EQ(*it, v) << it.getCoord();
+    }
+}
+
 struct RadiusError {
     double mean = 0, worst = 0;
 };

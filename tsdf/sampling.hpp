@@ -78,10 +78,34 @@ class Sampler {
     const Leaf* leaf(int x, int y, int z) { return slot(x, y, z).leaf; }
     const Leaf* leaf(const openvdb::Coord& ijk) { return leaf(ijk.x(), ijk.y(), ijk.z()); }
 
-    /// Side (in voxels) of the empty, aligned cube around voxel ijk, which has no leaf: 8 (a
-    /// tile of a 128^3 node), 128 (of a 4096^3 node) or 4096 (nothing at the root).
+    /// Side (in voxels) of the empty, aligned cube around voxel ijk, which has no leaf: 8, 16
+    /// or 32 inside a 128^3 node (a tile, or an aligned 2^3 / 4^3 block of tiles without
+    /// leaves), 128 (a tile of a 4096^3 node) or 4096 (nothing at the root).
     int empty_size(const openvdb::Coord& ijk) {
-        if (node1(ijk)) return 8;
+        if (const Node1* node = node1(ijk)) {
+            // The node's child mask: child (x, y, z) (16^3 of them) is bit 256 x + 16 y + z, so
+            // word 4 x + y / 4 holds the 4 y and 16 z of one x, and a block's mask is a few words.
+            const auto& mask = node->getChildMask();
+            const int x = (ijk.x() & int(Node1::DIM - 1)) >> 3,
+                      y = (ijk.y() & int(Node1::DIM - 1)) >> 3,
+                      z = (ijk.z() & int(Node1::DIM - 1)) >> 3;
+            const openvdb::Index w = openvdb::Index(y >> 2);
+            const int x4 = x & ~3;
+            const uint64_t bits4 = uint64_t(0x000F000F000F000Full) << (z & ~3);
+            uint64_t any4 = 0;
+            for (int i = 0; i < 4; ++i) {
+                any4 |= mask.template getWord<uint64_t>(openvdb::Index(4 * (x4 + i)) + w) & bits4;
+            }
+            if (!any4) return 32;
+            const int x2 = x & ~1;
+            const uint64_t block2 = (uint64_t(0x3) | (uint64_t(0x3) << 16))
+                                    << (((y & 2) << 4) + (z & ~1));
+            const uint64_t any2 =
+                (mask.template getWord<uint64_t>(openvdb::Index(4 * x2) + w) |
+                 mask.template getWord<uint64_t>(openvdb::Index(4 * (x2 + 1)) + w)) &
+                block2;
+            return any2 ? 8 : 16;
+        }
         return acc_.getValueDepth(ijk) >= 1 ? 128 : 4096;
     }
 

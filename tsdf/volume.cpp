@@ -4,8 +4,10 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <climits>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <mutex>
 #include <stdexcept>
@@ -115,6 +117,22 @@ bool depth_in_range(float d, const VolumeConfig& c) {
     return d >= c.min_depth && d <= c.max_depth;  // false for NaN
 }
 
+/// One thread's set of touched leaves: a bitmap over the frame's box of leaf cells (the frustum
+/// cut at max_depth + truncation), and the rare cell outside it (rounding) in a list. Kept from
+/// frame to frame (a fresh bitmap a frame would cost page faults): `frame` says which call the
+/// contents belong to. 1 cm voxels, 4 m depth: about 1 M bits (128 KiB) a thread.
+struct LeafBits {
+    uint64_t frame = 0;
+    std::vector<uint64_t> words;
+    std::vector<openvdb::Coord> outside;
+};
+
+/// The box of leaf cells [lo, lo + size) one frame can touch, x-major bit index.
+struct LeafBox {
+    Eigen::Vector3i lo = Eigen::Vector3i::Zero(), size = Eigen::Vector3i::Zero();
+    [[nodiscard]] size_t bits() const { return size_t(size.x()) * size.y() * size.z(); }
+};
+
 /// Phase 1: origins of the leaves that the band [d - trunc, d + trunc] of each valid pixel's
 /// ray crosses, sorted and unique.
 std::vector<openvdb::Coord> touched_leaves(const DepthImage& depth, const Intrinsics& K,
@@ -127,13 +145,61 @@ std::vector<openvdb::Coord> touched_leaves(const DepthImage& depth, const Intrin
     const float half_voxel = 0.5f / kLeafDim;
     const Eigen::Vector3f base = t * to_leaf + Eigen::Vector3f::Constant(half_voxel);
     const Eigen::Vector3f ray_du = R.col(0) * float(to_leaf / K.fx);  // ray change per pixel
-    tbb::enumerable_thread_specific<std::vector<openvdb::Coord>> found;
+
+    // Every band point is base + ray * s with s in [0, max_depth + trunc] and the ray an affine
+    // function of the pixel: inside the hull of the camera and the 4 image corners' rays at the
+    // far end. Its box of cells, 2 cells wider against rounding, holds a dense bitmap (a set
+    // insertion is a bit, and the set comes out sorted); a box too large for one goes to lists.
+    LeafBox box;
+    {
+        const float s_max = cfg.max_depth + cfg.truncation;
+        Eigen::Vector3f lo = base, hi = base;
+        for (int c = 0; c < 4; ++c) {
+            const float u = c & 1 ? float(depth.width - 1) : 0.0f;
+            const float v = c & 2 ? float(depth.height - 1) : 0.0f;
+            const Eigen::Vector3f ray =
+                R * Eigen::Vector3f(float((u - K.cx) / K.fx), float((v - K.cy) / K.fy), 1.0f) *
+                to_leaf;
+            lo = lo.cwiseMin(base + ray * s_max);
+            hi = hi.cwiseMax(base + ray * s_max);
+        }
+        constexpr float kLimit = 1 << 20;  // leaf cells; beyond, int arithmetic could overflow
+        if ((lo.array() > -kLimit).all() && (hi.array() < kLimit).all()) {
+            for (int k = 0; k < 3; ++k) {
+                box.lo[k] = ifloor(lo[k]) - 2;
+                box.size[k] = ifloor(hi[k]) + 3 - box.lo[k];
+            }
+        }
+        if (box.bits() > (size_t(1) << 25)) box.size.setZero();  // 4 MB a thread: use lists
+    }
+    const size_t n_words = (box.bits() + 63) / 64;
+    static std::atomic<uint64_t> frame_counter{0};
+    const uint64_t frame = ++frame_counter;
+    thread_local tbb::enumerable_thread_specific<LeafBits> bits_of_thread;
+    tbb::enumerable_thread_specific<LeafBits>& bits = bits_of_thread;
+
     tbb::parallel_for(tbb::blocked_range<int>(0, depth.height, 8), [&](const auto& rows) {
-        auto& out = found.local();
-        RecentLeaves recent;
+        LeafBits& mine = bits.local();
+        if (mine.frame != frame) {
+            mine.frame = frame;
+            mine.words.assign(n_words, 0);
+            mine.outside.clear();
+        }
+        uint64_t* words = mine.words.data();
+        RecentLeaves recent;  // removes most duplicates of the list
         auto visit = [&](const Eigen::Vector3i& c) {
-            const openvdb::Coord origin(c.x() * kLeafDim, c.y() * kLeafDim, c.z() * kLeafDim);
-            if (recent.insert(origin)) out.push_back(origin);
+            const Eigen::Vector3i r = c - box.lo;
+            if (uint32_t(r.x()) < uint32_t(box.size.x()) &&
+                uint32_t(r.y()) < uint32_t(box.size.y()) &&
+                uint32_t(r.z()) < uint32_t(box.size.z())) {
+                const size_t i =
+                    (size_t(r.x()) * size_t(box.size.y()) + size_t(r.y())) * size_t(box.size.z()) +
+                    size_t(r.z());
+                words[i >> 6] |= uint64_t(1) << (i & 63);
+            } else {
+                const openvdb::Coord origin(c.x() * kLeafDim, c.y() * kLeafDim, c.z() * kLeafDim);
+                if (recent.insert(origin)) mine.outside.push_back(origin);
+            }
         };
         for (int v = rows.begin(); v != rows.end(); ++v) {
             const float* drow = depth.row(v);
@@ -173,13 +239,36 @@ std::vector<openvdb::Coord> touched_leaves(const DepthImage& depth, const Intrin
             }
         }
     });
+
+    // Union of the threads' sets, read out in x-major order: sorted as Coord's operator<.
+    std::vector<uint64_t>* merged = nullptr;
     std::vector<openvdb::Coord> all;
-    size_t total = 0;
-    for (const auto& part : found) total += part.size();
-    all.reserve(total);
-    for (const auto& part : found) all.insert(all.end(), part.begin(), part.end());
-    tbb::parallel_sort(all.begin(), all.end());
-    all.erase(std::unique(all.begin(), all.end()), all.end());
+    for (LeafBits& part : bits) {
+        if (part.frame != frame) continue;
+        if (!merged) {
+            merged = &part.words;
+        } else {
+            for (size_t w = 0; w < n_words; ++w) (*merged)[w] |= part.words[w];
+        }
+        all.insert(all.end(), part.outside.begin(), part.outside.end());
+    }
+    const bool any_outside = !all.empty();
+    if (merged) {
+        const size_t yz = size_t(box.size.y()) * size_t(box.size.z());
+        for (size_t w = 0; w < n_words; ++w) {
+            for (uint64_t word = (*merged)[w]; word; word &= word - 1) {
+                const size_t i = w * 64 + size_t(__builtin_ctzll(word));
+                const int x = int(i / yz), y = int(i % yz / size_t(box.size.z())),
+                          z = int(i % size_t(box.size.z()));
+                all.emplace_back((box.lo.x() + x) * kLeafDim, (box.lo.y() + y) * kLeafDim,
+                                 (box.lo.z() + z) * kLeafDim);
+            }
+        }
+    }
+    if (any_outside) {
+        tbb::parallel_sort(all.begin(), all.end());
+        all.erase(std::unique(all.begin(), all.end()), all.end());
+    }
     return all;
 }
 
@@ -209,29 +298,44 @@ struct LeafTriple {
     bool is_new = false;
 };
 
+/// What every leaf update of one frame reads: the images and the camera.
+struct FrameData {
+    const DepthImage* depth = nullptr;
+    const ColorImage* color = nullptr;
+    Eigen::Matrix3f R_cw;
+    Eigen::Vector3f t_cw;
+    float fx = 0, fy = 0, cx = 0, cy = 0;
+};
+
 /// Phase 2 for one leaf: every voxel centre is projected into the depth image and fused with the
 /// projective distance sdf = d - z (KinectFusion Eq. 6-7 with the distance along the optical
 /// axis), truncated to +trunc in front and skipped beyond -trunc behind (occluded). Running
 /// weighted average with weight 1 per measurement, capped at max_weight (Eq. 11-12). Colour comes
 /// from the nearest pixel.
-void update_leaf(const LeafTriple& leaf, const DepthImage& depth, const ColorImage& color,
-                 const Intrinsics& K, const Eigen::Matrix3f& R_cw, const Eigen::Vector3f& t_cw,
-                 const VolumeConfig& cfg) {
+void update_leaf(const LeafTriple& leaf, const FrameData& f, const VolumeConfig& cfg) {
     const openvdb::Coord o = leaf.tsdf->origin();
     const float vs = cfg.voxel_size, trunc = cfg.truncation;
+    const Eigen::Matrix3f& R_cw = f.R_cw;
     const Eigen::Vector3f p0 =
-        R_cw * (Eigen::Vector3f(float(o.x()), float(o.y()), float(o.z())) * vs) + t_cw;
+        R_cw * (Eigen::Vector3f(float(o.x()), float(o.y()), float(o.z())) * vs) + f.t_cw;
     const Eigen::Vector3f ax = R_cw.col(0) * vs, ay = R_cw.col(1) * vs, az = R_cw.col(2) * vs;
-    const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
+    const float fx = f.fx, fy = f.fy, cx = f.cx, cy = f.cy;
+    const float max_jump = 0.5f * trunc;
+    // Voxels with sdf < -trunc - max_jump at their nearest pixel are skipped (occluded).
+    const float occluded = -trunc - max_jump;
+
+    const DepthImage& depth = *f.depth;
+    const float* raw = depth.data.data();
+    const int width = depth.width;
     const float u_max = float(depth.width) - 0.5f, v_max = float(depth.height) - 0.5f;
-    const bool with_color = !color.empty();
+    const bool with_color = !f.color->empty();
     // Weight falloff behind the surface (Bylow et al., RSS 2013, linear weight): 1 up to one voxel
     // behind, then linear to 0 at -trunc. Projective distances behind a convex surface seen at
     // a slant are too long, and only the inside voxels get them: down-weighting them removes
     // the outward bias of the zero crossing.
     const float eps = cfg.voxel_size;
     const float falloff = cfg.weight_falloff ? 1.0f / (trunc - eps) : 0.0f;
-    const float max_jump = 0.5f * trunc;
+    const float max_weight = cfg.max_weight;
     float* tv = leaf.tsdf->buffer().data();
     float* wv = leaf.weight->buffer().data();
     openvdb::Vec3f* cv = with_color ? leaf.color->buffer().data() : nullptr;
@@ -239,6 +343,8 @@ void update_leaf(const LeafTriple& leaf, const DepthImage& depth, const ColorIma
     auto& wmask = leaf.weight->getValueMask();
     auto& cmask = leaf.color->getValueMask();
     for (int x = 0; x < kLeafDim; ++x) {
+        // The 64 voxels of one x make one mask word: their active bits are set in one go.
+        uint64_t updated = 0;
         for (int y = 0; y < kLeafDim; ++y) {
             const Eigen::Vector3f p_row = p0 + ax * float(x) + ay * float(y);
             const int base = (x << 6) | (y << 3);
@@ -256,16 +362,16 @@ void update_leaf(const LeafTriple& leaf, const DepthImage& depth, const ColorIma
                 const float fu = pu[z], fv = pv[z];
                 if (!(pz[z] > 0 && fu >= -0.5f && fu < u_max && fv >= -0.5f && fv < v_max))
                     continue;
-                const Eigen::Vector3f p(0.0f, 0.0f, pz[z]);
                 const int u = int(fu + 0.5f), v = int(fv + 0.5f);
-                const float d_nearest = depth(u, v);
+                const size_t pixel = size_t(v) * size_t(width) + size_t(u);
+                const float d_nearest = raw[pixel];
                 if (!depth_in_range(d_nearest, cfg)) continue;
+                float sdf = d_nearest - pz[z];
+                if (sdf < occluded) continue;
                 // Bilinear depth differs from the nearest pixel's by at most max_jump: only
                 // inside the band does it change the update.
-                float sdf = d_nearest - p.z();
-                if (sdf < -trunc - max_jump) continue;  // occluded: far behind the surface
                 if (sdf <= trunc + max_jump) {
-                    sdf = interpolate_depth(depth, fu, fv, u, v, max_jump) - p.z();
+                    sdf = interpolate_depth(depth, fu, fv, u, v, max_jump) - pz[z];
                     if (sdf < -trunc) continue;
                 }
                 const float obs = std::min(sdf, trunc);
@@ -275,14 +381,17 @@ void update_leaf(const LeafTriple& leaf, const DepthImage& depth, const ColorIma
                 const float w = wv[n], w_new = w + wm, inv = 1.0f / w_new;
                 tv[n] = (tv[n] * w + obs * wm) * inv;
                 if (cv) {
-                    const Rgb8& c = color(u, v);
+                    const Rgb8& c = f.color->data[pixel];
                     cv[n] = (cv[n] * w + openvdb::Vec3f(c[0], c[1], c[2]) * wm) * inv;
                 }
-                wv[n] = std::min(w_new, cfg.max_weight);
-                tmask.setOn(openvdb::Index(n));
-                wmask.setOn(openvdb::Index(n));
-                cmask.setOn(openvdb::Index(n));
+                wv[n] = std::min(w_new, max_weight);
+                updated |= uint64_t(1) << (n & 63);
             }
+        }
+        if (updated) {
+            tmask.template getWord<uint64_t>(openvdb::Index(x)) |= updated;
+            wmask.template getWord<uint64_t>(openvdb::Index(x)) |= updated;
+            cmask.template getWord<uint64_t>(openvdb::Index(x)) |= updated;
         }
     }
 }
@@ -337,11 +446,18 @@ IntegrateStats Volume::integrate(const DepthImage& depth, const ColorImage& colo
     }
 
     const Eigen::Isometry3f T_cw = T_wc.inverse();
-    const Eigen::Matrix3f R_cw = T_cw.linear();
-    const Eigen::Vector3f t_cw = T_cw.translation();
+    FrameData frame;
+    frame.depth = &depth;
+    frame.color = &color_image;
+    frame.R_cw = T_cw.linear();
+    frame.t_cw = T_cw.translation();
+    frame.fx = float(K.fx);
+    frame.fy = float(K.fy);
+    frame.cx = float(K.cx);
+    frame.cy = float(K.cy);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 4), [&](const auto& r) {
         for (size_t i = r.begin(); i != r.end(); ++i) {
-            update_leaf(leaves[i], depth, color_image, K, R_cw, t_cw, config_);
+            update_leaf(leaves[i], frame, config_);
         }
     });
 
