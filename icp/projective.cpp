@@ -41,6 +41,8 @@ struct Association {
     float huber_delta = 0;
     float color_weight = 0;  ///< 0: no photometric rows
     float color_huber_delta = 0;
+    float noise_weighting = 0;  ///< exponent of sigma(1) / sigma(z) on the residual
+    float model_z[4] = {0, 0, 0, 0};  ///< third row of T_model_world: z of a model point
     Eigen::Matrix3f R_world_model = Eigen::Matrix3f::Identity();  ///< model camera -> world
 };
 
@@ -58,6 +60,9 @@ Association make_association(const Eigen::Isometry3d& T_world_source, const Proj
     a.min_normal_cos = std::cos(config.max_normal_angle_deg * float(M_PI / 180.0));
     a.huber_delta = config.huber_delta;
     a.color_huber_delta = config.color_huber_delta;
+    a.noise_weighting = config.noise_weighting;
+    const Eigen::Matrix4d T_mw = model.T_world_camera.inverse().matrix();
+    for (int k = 0; k < 4; ++k) a.model_z[k] = float(T_mw(2, k));
     a.R_world_model = model.T_world_camera.linear().cast<float>();
     return a;
 }
@@ -151,6 +156,9 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
     const float pivot_x = a.pivot.x(), pivot_y = a.pivot.y(), pivot_z = a.pivot.z();
     const float max_d2 = a.max_distance_sq, min_cos = a.min_normal_cos, delta = a.huber_delta;
     const bool no_gate = !normal_gate;  // then ns is 0 and only the distance gate counts
+    const float noise = a.noise_weighting;
+    constexpr float kSigma1 = 0.0012f + 0.0019f * 0.6f * 0.6f;  // sigma(1 m)
+    const float zr0 = a.model_z[0], zr1 = a.model_z[1], zr2 = a.model_z[2], zr3 = a.model_z[3];
     float *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data(),
           *x3 = X.col(3).data(), *x4 = X.col(4).data(), *x5 = X.col(5).data(),
           *x6 = X.col(6).data();
@@ -164,9 +172,17 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
         const float rz = ws.r[6] * sx + ws.r[7] * sy + ws.r[8] * sz;
         const bool ok = (dx * dx + dy * dy + dz * dz <= max_d2) &
                         (no_gate | (rx * nx + ry * ny + rz * nz >= min_cos));
-        const float r = nx * dx + ny * dy + nz * dz;
+        const float r0 = nx * dx + ny * dy + nz * dz;
+        // Noise weighting: r and its Jacobian scaled by c = (sigma(1) / sigma(z))^noise, z the
+        // depth of the model point (the fused, denoised surface): the measured depth itself
+        // would correlate the weight with the noise and bias the estimate towards the camera.
+        const float zq = zr0 * b.q[0][k] + zr1 * b.q[1][k] + zr2 * b.q[2][k] + zr3;
+        const float zs = zq - 0.4f;
+        const float ratio = kSigma1 / (0.0012f + 0.0019f * zs * zs);
+        const float c = noise == 0.0f ? 1.0f : noise == 1.0f ? ratio : std::pow(ratio, noise);
+        const float r = c * r0;
         const float ax = b.pw[0][k] - pivot_x, ay = b.pw[1][k] - pivot_y, az = b.pw[2][k] - pivot_z;
-        const float s = ok ? std::sqrt(RobustKernel::huber_weight(r, delta)) : 0.0f;
+        const float s = ok ? c * std::sqrt(RobustKernel::huber_weight(r, delta)) : 0.0f;
         // Selects, not products: a rejected row may hold NaN, and 0 * NaN is NaN.
         x0[k] = ok ? s * (ay * nz - az * ny) : 0.0f;
         x1[k] = ok ? s * (az * nx - ax * nz) : 0.0f;
@@ -174,8 +190,8 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
         x3[k] = ok ? s * nx : 0.0f;
         x4[k] = ok ? s * ny : 0.0f;
         x5[k] = ok ? s * nz : 0.0f;
-        x6[k] = ok ? s * r : 0.0f;
-        b.r[k] = ok ? r : 0.0f;
+        x6[k] = ok ? s * r0 : 0.0f;
+        b.r[k] = ok ? r0 : 0.0f;
         b.inlier[k] = ok ? 1 : 0;
     }
 }
@@ -343,6 +359,7 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
                 intensity && source.intensity && l >= config.color_min_level ? &*intensity
                                                                               : nullptr;
             if (level_intensity) a.color_weight = config.color_weight;
+            if (l > config.noise_max_level) a.noise_weighting = 0.0f;
             const LinearSystem6 system = reduce_rows<6>(
                 source.vertices->height,
                 [&](int row, LinearSystem6& s) {

@@ -43,6 +43,17 @@ struct ProjectiveIcpConfig {
     float color_weight = 0.0f;
     float color_huber_delta = 0.1f;  ///< intensity units: robust weight on r_photo
     int color_min_level = 0;  ///< the photometric term runs at levels >= this (0: all)
+    /// Weights each point-to-plane row by the depth sensor's axial noise at depth z (of the
+    /// model point, in the model camera: the measured depth would correlate the weight with
+    /// the noise), relative to 1 m: r' = r sigma(1) / sigma(z), sigma(z) = 0.0012 + 0.0019 (z -
+    /// 0.4)^2 (Kinect, Nguyen, Izadi, Lovell 2012), before the Huber weight. Far, noisy points
+    /// count less. 0 off, 1 the full inverse-variance weight; values between blend the exponent.
+    float noise_weighting = 0.0f;
+    /// The noise weighting applies at levels <= this (0: the finest only). The coarse levels
+    /// find the motion with every point at full weight: far structure widens the basin of
+    /// convergence under fast rotation (fr1_rpy loses its way when the coarse levels are
+    /// weighted too).
+    int noise_max_level = 0;
 };
 
 /// @brief Aligns source levels (finest first; levels[l] matches model resolution only at l = 0:

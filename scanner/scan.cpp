@@ -67,6 +67,7 @@ nlohmann::json fingerprint(const TumSequence& sequence, const ScanConfig& c) {
             {"max_depth", c.volume.max_depth},
             {"weight_falloff", c.volume.weight_falloff},
             {"color_weight", c.icp.color_weight},
+            {"noise_weighting", c.icp.noise_weighting},
             {"prediction_level", c.raycast.level},
             {"recovery", c.recovery.enabled},
             {"constant_velocity", c.constant_velocity}};

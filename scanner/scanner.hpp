@@ -47,7 +47,9 @@ struct ScanConfig {
     tsdf::VolumeConfig volume;
     SurfelConfig surfels;  ///< the surfel backend
     PreprocessConfig preprocess;
-    icp::ProjectiveIcpConfig icp;
+    /// Noise weighting at the finest level on by default: ATE RedKitchen 2.88 -> 2.30 cm,
+    /// fr1_rpy 8.68 -> 5.70 cm, synthetic (150 frames) 0.9 -> 0.6 mm (docs/BENCHMARKS.md).
+    icp::ProjectiveIcpConfig icp{.noise_weighting = 1.0f};
     /// Level 1 by default: a quarter of the rays, the same ATE (synthetic 0.9 mm, RedKitchen
     /// 2.88 vs 2.83 cm, fr1_rpy 8.7 vs 11.4 cm) at a third of the raycast time.
     raycast::RaycastConfig raycast{.level = 1};

@@ -436,6 +436,47 @@ TEST(IcpProjective, RecoversKnownPoseWithDepthNoise) {
     }
 }
 
+// Depth noise that grows with distance (the Kinect's axial sigma(z) = 0.0012 + 0.0019 (z -
+// 0.4)^2): weighting rows by sigma(1 m) / sigma(z) (ProjectiveIcpConfig::noise_weighting) is the
+// inverse-variance estimator, so over several noise draws its pose error is smaller than the
+// unweighted one's.
+TEST(IcpProjective, NoiseWeightingLowersTheErrorUnderDepthDependentNoise) {
+    const Problem clean = make_problem(corner_scene(), pose_a(), pose_b());
+    ProjectiveIcpConfig plain, weighted;
+    weighted.noise_weighting = 1.0f;
+    double sum_plain = 0, sum_weighted = 0;
+    const int draws = 6;
+    for (int seed = 0; seed < draws; ++seed) {
+        Problem p = clean;
+        std::mt19937 rng(unsigned(seed) + 11);
+        std::normal_distribution<float> unit(0.0f, 1.0f);
+        for (Maps& level : p.source)
+            for (auto& v : level.vertices.data) {
+                if (!valid(v)) continue;
+                const float zs = v.z() - 0.4f;
+                const float sigma = 0.0012f + 0.0019f * zs * zs;
+                v *= 1.0f + sigma * unit(rng) / v.z();  // along the ray, sigma in z
+            }
+        const Result a = align_projective(p.levels(), p.model(), p.T_model, plain);
+        const Result b = align_projective(p.levels(), p.model(), p.T_model, weighted);
+        const double ea = translation_error(a.transform, p.T_source);
+        const double eb = translation_error(b.transform, p.T_source);
+        std::cout << "draw " << seed << ": unweighted " << ea * 1e3 << " mm, weighted " << eb * 1e3
+                  << " mm\n";
+        sum_plain += ea * ea;
+        sum_weighted += eb * eb;
+    }
+    const double rms_plain = std::sqrt(sum_plain / draws),
+                 rms_weighted = std::sqrt(sum_weighted / draws);
+    std::cout << "rms: unweighted " << rms_plain * 1e3 << " mm, weighted " << rms_weighted * 1e3
+              << " mm\n";
+    EXPECT_LT(rms_weighted, 0.9 * rms_plain);  // measured 0.85
+    // Without noise the weighting changes nothing about the answer.
+    const Result c = align_projective(clean.levels(), clean.model(), clean.T_model, weighted);
+    EXPECT_LT(translation_error(c.transform, clean.T_source), 1e-3);
+    EXPECT_LT(rotation_error_deg(c.transform, clean.T_source), 0.05);
+}
+
 TEST(IcpProjective, SinglePlaneIsReportedDegenerate) {
     Scene plane;
     plane.planes = {{Eigen::Vector3d(0.2, -0.3, -1.0).normalized(), -2.0}};

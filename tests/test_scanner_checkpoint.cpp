@@ -120,10 +120,12 @@ TEST(ScannerCheckpoint, ResumeAfterInterruptionGivesTheUninterruptedTrajectory) 
     EXPECT_FALSE(report.at("interrupted").get<bool>());
 }
 
+// The surfel backend here (the test above runs the TSDF's).
 TEST(ScannerCheckpoint, ResumeAfterACrashContinuesFromThePeriodicCheckpoint) {
     test_util::TempDir tmp("checkpoint");
     const TumSequence seq = sequence();
-    const scanner::ScanConfig config;
+    scanner::ScanConfig config;
+    config.map = scanner::MapKind::kSurfels;
     const auto full = scanner::scan_sequence(seq, config, options(tmp.path / "full"));
 
     const fs::path out = tmp.path / "crashed";
@@ -143,6 +145,7 @@ TEST(ScannerCheckpoint, ResumeAfterACrashContinuesFromThePeriodicCheckpoint) {
     EXPECT_EQ(resumed.resumed_at, 15u);
     EXPECT_EQ(read_text(out / "trajectory.txt"), read_text(tmp.path / "full" / "trajectory.txt"));
     EXPECT_EQ(resumed.mesh_vertices, full.mesh_vertices);
+    EXPECT_EQ(resumed.map_surfels, full.map_surfels);
 }
 
 // What makes the resume exact: the scan does not depend on how its work is split into threads.

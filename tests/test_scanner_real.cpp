@@ -37,10 +37,11 @@ TEST(RealSequences, RedKitchenFrames0To299) {
     so.camera = "7scenes";
     so.depth_scale = 1000;
     so.max_frames = 300;
-    // Target 2.0 cm (Open3D 0.16's CPU pipeline: 2.5 cm); measured 2.88 cm at this commit
-    // (geometry only: 7-Scenes colour is not registered to its depth, and the photometric term
-    // makes it worse, 3.0 cm). The bound guards against regressions until the target is met.
-    EXPECT_LE(scan_ate("sevenscenes_redkitchen", so), 0.035);
+    // Target 2.0 cm (Open3D 0.16's CPU pipeline: 2.5 cm); measured 2.30 cm with the default
+    // noise weighting (2.88 cm without; geometry only: 7-Scenes colour is not registered to its
+    // depth, and the photometric term makes it worse). The bound guards against regressions
+    // until the target is met.
+    EXPECT_LE(scan_ate("sevenscenes_redkitchen", so), 0.026);
 }
 
 TEST(RealSequences, TumFr1RpyPart1) {
@@ -49,8 +50,10 @@ TEST(RealSequences, TumFr1RpyPart1) {
     SequenceOptions so;
     so.camera = "tum-fr1";
     // Target 3 cm (Open3D loses track: 0.39 m). Geometry alone gives 8.7 cm here (fast
-    // rotation); the photometric term at weight 0.06 brings it to 2.8 cm (docs/BENCHMARKS.md).
+    // rotation; 5.7 cm with the default noise weighting); the photometric term at weight 0.06
+    // brings it to 2.8 cm, without the noise weighting (with it: 8 cm; docs/BENCHMARKS.md).
     scanner::ScanConfig config;
     config.icp.color_weight = 0.06f;
+    config.icp.noise_weighting = 0.0f;
     EXPECT_LE(scan_ate("tum_fr1_rpy_part1", so, config), 0.03);
 }

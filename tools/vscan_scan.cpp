@@ -210,9 +210,15 @@ Command add_scan_command(CLI::App& app) {
                   "Marching cubes skips surface observed fewer times")
         ->capture_default_str();
     c->add_option("--color-weight", a->config.icp.color_weight,
-                  "Weight of the photometric term in tracking (0: geometry only)")
+                  "Weight of the photometric term in tracking (0: geometry only; TUM fast "
+                  "motion: 0.06 with --noise-weighting 0)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
+    c->add_option("--noise-weighting", a->config.icp.noise_weighting,
+                  "Down-weight far (noisier) depth in tracking: 0 off, 1 inverse variance of the "
+                  "Kinect noise model")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 2.0));
     c->add_option("--prediction-level", a->config.raycast.level,
                   "Raycast the model at this pyramid level (0 full resolution, 1 half)")
         ->capture_default_str()
