@@ -1,6 +1,7 @@
 #pragma once
 /// @brief Little binary stream helpers for checkpoints: trivially copyable values, vectors of
 /// them, strings and images, with a reader that names what was truncated.
+#include <algorithm>
 #include <cstdint>
 #include <istream>
 #include <ostream>
@@ -72,28 +73,42 @@ class Reader {
         value(v, field);
         return v;
     }
+    /// A counted array. Read in chunks, so that a corrupt count fails at the stream's end
+    /// rather than allocating what it claims; `expected` (when given) must match the count.
     template <class T>
-    void vector(std::vector<T>& v, const char* field, uint64_t max_elements = uint64_t(1) << 34) {
+    void vector(std::vector<T>& v, const char* field, uint64_t expected = kAny) {
         static_assert(kRawBytes<T>);
         const auto n = value<uint64_t>(field);
-        if (n > max_elements) fail(field);
-        v.resize(size_t(n));
-        is_.read(reinterpret_cast<char*>(v.data()), std::streamsize(n * sizeof(T)));
-        if (!is_) fail(field);
+        if ((expected != kAny && n != expected) || n > (uint64_t(1) << 36) / sizeof(T)) fail(field);
+        v.clear();
+        constexpr uint64_t kChunk = (uint64_t(1) << 24) / sizeof(T) + 1;
+        for (uint64_t done = 0; done < n;) {
+            const uint64_t k = std::min(kChunk, n - done);
+            v.resize(size_t(done + k));
+            is_.read(reinterpret_cast<char*>(v.data() + done), std::streamsize(k * sizeof(T)));
+            if (!is_) fail(field);
+            done += k;
+        }
     }
-    void string(std::string& s, const char* field, uint64_t max_size = uint64_t(1) << 32) {
+    static constexpr uint64_t kAny = ~uint64_t(0);
+    void string(std::string& s, const char* field) {
         const auto n = value<uint64_t>(field);
-        if (n > max_size) fail(field);
-        s.resize(size_t(n));
-        is_.read(s.data(), std::streamsize(n));
-        if (!is_) fail(field);
+        if (n > (uint64_t(1) << 36)) fail(field);
+        s.clear();
+        constexpr uint64_t kChunk = uint64_t(1) << 24;
+        for (uint64_t done = 0; done < n;) {
+            const uint64_t k = std::min(kChunk, n - done);
+            s.resize(size_t(done + k));
+            is_.read(s.data() + done, std::streamsize(k));
+            if (!is_) fail(field);
+            done += k;
+        }
     }
     template <class T>
     void image(Image<T>& im, const char* field) {
         const auto w = value<int32_t>(field), h = value<int32_t>(field);
         if (w < 0 || h < 0 || w > 1 << 16 || h > 1 << 16) fail(field);
-        vector(im.data, field);
-        if (im.data.size() != size_t(w) * size_t(h)) fail(field);
+        vector(im.data, field, uint64_t(w) * uint64_t(h));
         im.width = w;
         im.height = h;
     }

@@ -108,7 +108,7 @@ nlohmann::json read_checkpoint(const std::string& path, Scanner& scanner,
             throw std::runtime_error("not a vscan checkpoint (or of another version)");
         binary::Reader r(is, "checkpoint");
         std::string text;
-        r.string(text, "meta", 1u << 30);
+        r.string(text, "meta");
         const nlohmann::json meta = nlohmann::json::parse(text);
         const nlohmann::json& fp = meta.at("fingerprint");
         for (const auto& [key, value] : expected.items()) {

@@ -231,7 +231,7 @@ void Scanner::load_state(std::istream& is) {
     r.image(prediction_.color, "prediction colour");
     r.image(prediction_.depth, "prediction depth");
     std::string map_state;
-    r.string(map_state, "map state", uint64_t(1) << 40);
+    r.string(map_state, "map state");
     std::istringstream map_stream(std::move(map_state), std::ios::binary);
     map_->load_state(map_stream);
 }

@@ -16,6 +16,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+#include "io/binary.hpp"
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
 
@@ -595,121 +596,62 @@ MapExportResult SurfelMap::export_to(const MapExportOptions& options) const {
 namespace {
 
 // Checkpoint format: magic, version, then fixed-size fields and counted arrays, all raw
-// (native little-endian, as the PLY writer). Version 1.
-constexpr char kStateMagic[8] = {'v', 's', 'c', 'n', 's', 'u', 'r', 'f'};
+// (io/binary.hpp: native layout, read back by the same build). Version 1.
+constexpr uint64_t kStateMagic = 0x66727573'6e637376;  // "vscnsurf"
 constexpr uint32_t kStateVersion = 1;
-static_assert(std::endian::native == std::endian::little, "checkpoints assume little endian");
 static_assert(sizeof(Eigen::Vector3f) == 12 && sizeof(Rgb8) == 3, "packed Eigen vectors");
-
-void put_raw(std::ostream& os, const void* p, size_t n) {
-    os.write(static_cast<const char*>(p), std::streamsize(n));
-}
-template <class T>
-void put(std::ostream& os, const T& value) {
-    put_raw(os, &value, sizeof(T));
-}
-template <class T>
-void put_vector(std::ostream& os, const std::vector<T>& v) {
-    put(os, uint64_t(v.size()));
-    put_raw(os, v.data(), v.size() * sizeof(T));
-}
-
-void get_raw(std::istream& is, void* p, size_t n, const char* what) {
-    is.read(static_cast<char*>(p), std::streamsize(n));
-    if (!is || size_t(is.gcount()) != n)
-        throw std::runtime_error(std::string("surfel map state truncated (reading ") + what + ")");
-}
-template <class T>
-T get(std::istream& is, const char* what) {
-    T value;
-    get_raw(is, &value, sizeof(T), what);
-    return value;
-}
-/// A counted array, read in chunks so that a garbage count fails on the stream's end rather
-/// than allocating what the count claims.
-template <class T>
-void get_vector(std::istream& is, std::vector<T>& v, uint64_t expected, const char* what) {
-    const uint64_t n = get<uint64_t>(is, what);
-    if (expected != ~uint64_t(0) && n != expected)
-        throw std::runtime_error(std::string("surfel map state: ") + what + " has " +
-                                 std::to_string(n) + " entries, expected " +
-                                 std::to_string(expected));
-    if (n > (uint64_t(1) << 32))
-        throw std::runtime_error(std::string("surfel map state: implausible count of ") + what +
-                                 ": " + std::to_string(n));
-    v.clear();
-    constexpr uint64_t kChunk = uint64_t(1) << 20;
-    for (uint64_t done = 0; done < n;) {
-        const uint64_t k = std::min(kChunk, n - done);
-        v.resize(size_t(done + k));
-        get_raw(is, v.data() + done, size_t(k) * sizeof(T), what);
-        done += k;
-    }
-}
 
 }  // namespace
 
 void SurfelMap::save_state(std::ostream& os) const {
-    put_raw(os, kStateMagic, sizeof(kStateMagic));
-    put(os, kStateVersion);
-    put(os, int32_t(time_));
-    put(os, K_last_.fx);
-    put(os, K_last_.fy);
-    put(os, K_last_.cx);
-    put(os, K_last_.cy);
-    put(os, int32_t(K_last_.width));
-    put(os, int32_t(K_last_.height));
+    binary::Writer w(os);
+    w.value(kStateMagic);
+    w.value(kStateVersion);
+    w.value(int32_t(time_));
+    w.value(K_last_);
     for (size_t v : {last_.updated, last_.added, last_.removed_unstable, last_.removed_free_space})
-        put(os, uint64_t(v));
-    put_vector(os, s_.position);
-    put_vector(os, s_.normal);
-    put_vector(os, s_.radius);
-    put_vector(os, s_.confidence);
-    put_vector(os, s_.color);
-    put_vector(os, s_.created);
-    put_vector(os, s_.last_seen);
-    put_vector(os, free_);
-    put(os, uint64_t(poses_.size()));
-    for (const auto& T : poses_) put_raw(os, T.matrix().data(), 16 * sizeof(double));
-    put_raw(os, kStateMagic, sizeof(kStateMagic));  // end mark: catches a misaligned read
-    if (!os) throw std::runtime_error("SurfelMap::save_state: write failed");
+        w.value(uint64_t(v));
+    w.vector(s_.position);
+    w.vector(s_.normal);
+    w.vector(s_.radius);
+    w.vector(s_.confidence);
+    w.vector(s_.color);
+    w.vector(s_.created);
+    w.vector(s_.last_seen);
+    w.vector(free_);
+    w.value(uint64_t(poses_.size()));
+    for (const auto& T : poses_) w.value(Eigen::Matrix4d(T.matrix()));
+    w.value(kStateMagic);  // end mark: catches a misaligned read
+    w.check("the surfel map state");
 }
 
 void SurfelMap::load_state(std::istream& is) {
-    char magic[8];
-    get_raw(is, magic, sizeof(magic), "header");
-    if (!std::equal(magic, magic + 8, kStateMagic))
-        throw std::runtime_error("not a surfel map state (bad magic)");
-    const auto version = get<uint32_t>(is, "header");
+    binary::Reader r(is, "surfel map state");
+    if (r.value<uint64_t>("header") != kStateMagic) r.fail("not a surfel map state");
+    const auto version = r.value<uint32_t>("header");
     if (version != kStateVersion)
         throw std::runtime_error("surfel map state version " + std::to_string(version) +
                                  ", this build reads " + std::to_string(kStateVersion));
     // Everything goes into locals first: on an exception this map stays as it was.
-    const auto time = get<int32_t>(is, "frame count");
-    Intrinsics K;
-    K.fx = get<double>(is, "camera");
-    K.fy = get<double>(is, "camera");
-    K.cx = get<double>(is, "camera");
-    K.cy = get<double>(is, "camera");
-    K.width = get<int32_t>(is, "camera");
-    K.height = get<int32_t>(is, "camera");
+    const auto time = r.value<int32_t>("frame count");
+    const auto K = r.value<Intrinsics>("camera");
     SurfelFrameStats last;
-    last.updated = get<uint64_t>(is, "frame stats");
-    last.added = get<uint64_t>(is, "frame stats");
-    last.removed_unstable = get<uint64_t>(is, "frame stats");
-    last.removed_free_space = get<uint64_t>(is, "frame stats");
+    last.updated = r.value<uint64_t>("frame stats");
+    last.added = r.value<uint64_t>("frame stats");
+    last.removed_unstable = r.value<uint64_t>("frame stats");
+    last.removed_free_space = r.value<uint64_t>("frame stats");
     SurfelArrays s;
-    get_vector(is, s.position, ~uint64_t(0), "positions");
+    r.vector(s.position, "positions");
     const uint64_t n = s.position.size();
-    get_vector(is, s.normal, n, "normals");
-    get_vector(is, s.radius, n, "radii");
-    get_vector(is, s.confidence, n, "confidences");
-    get_vector(is, s.color, n, "colours");
-    get_vector(is, s.created, n, "creation frames");
-    get_vector(is, s.last_seen, n, "last-seen frames");
+    r.vector(s.normal, "normals", n);
+    r.vector(s.radius, "radii", n);
+    r.vector(s.confidence, "confidences", n);
+    r.vector(s.color, "colours", n);
+    r.vector(s.created, "creation frames", n);
+    r.vector(s.last_seen, "last-seen frames", n);
     std::vector<uint32_t> free_list;
-    get_vector(is, free_list, ~uint64_t(0), "free list");
-    const auto n_poses = get<uint64_t>(is, "poses");
+    r.vector(free_list, "free list");
+    const auto n_poses = r.value<uint64_t>("poses");
     if (time < 0 || n_poses != uint64_t(time) || free_list.size() > n)
         throw std::runtime_error("surfel map state inconsistent: " + std::to_string(time) +
                                  " frames, " + std::to_string(n_poses) + " poses, " +
@@ -720,10 +662,8 @@ void SurfelMap::load_state(std::istream& is) {
             throw std::runtime_error("surfel map state: free slot " + std::to_string(slot) +
                                      " is out of range or live");
     std::vector<Eigen::Isometry3d> poses(n_poses);
-    for (auto& T : poses) get_raw(is, T.matrix().data(), 16 * sizeof(double), "poses");
-    get_raw(is, magic, sizeof(magic), "end mark");
-    if (!std::equal(magic, magic + 8, kStateMagic))
-        throw std::runtime_error("surfel map state: bad end mark");
+    for (auto& T : poses) T.matrix() = r.value<Eigen::Matrix4d>("poses");
+    if (r.value<uint64_t>("end mark") != kStateMagic) r.fail("bad end mark");
 
     s_ = std::move(s);
     free_ = std::move(free_list);
