@@ -48,7 +48,8 @@ struct ScanConfig {
     SurfelConfig surfels;  ///< the surfel backend
     PreprocessConfig preprocess;
     /// Noise weighting at the finest level on by default: ATE RedKitchen 2.88 -> 2.30 cm,
-    /// fr1_rpy 8.68 -> 5.70 cm, synthetic (150 frames) 0.9 -> 0.6 mm (docs/BENCHMARKS.md).
+    /// fr1_rpy 8.68 -> 5.70 cm, synthetic 150 frames 0.9 -> 0.6 mm, but synthetic 300 frames
+    /// 1.2 -> 3.4 mm (a 0.3 % scale shrink, not understood yet; docs/BENCHMARKS.md).
     icp::ProjectiveIcpConfig icp{.noise_weighting = 1.0f};
     /// Level 1 by default: a quarter of the rays, the same ATE (synthetic 0.9 mm, RedKitchen
     /// 2.88 vs 2.83 cm, fr1_rpy 8.7 vs 11.4 cm) at a third of the raycast time.
