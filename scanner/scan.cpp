@@ -206,6 +206,14 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
     };
     Scanner scanner(sequence.intrinsics(), config);
     std::array<size_t, kStageCount> stage_count{};
+    // One frame done: counts, stage sums (means at the end) and the per-frame record.
+    auto add_frame = [&](const FrameResult& r) {
+        for (int k = 0; k < kStageCount; ++k)
+            if (r.ms[k] > 0 || k == kDecode) s.mean_ms[k] += r.ms[k], ++stage_count[k];
+        (r.tracked ? s.frames_tracked : s.frames_lost)++;
+        if (r.recovered) ++s.frames_recovered;
+        s.per_frame.push_back(r);
+    };
     double seconds_before = 0;  // of the checkpointed run
     size_t next = 0;            // sequence position of the next frame
     const nlohmann::json expected = fingerprint(sequence, config);
@@ -214,18 +222,12 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
         const nlohmann::json meta = read_checkpoint(checkpoint_path, scanner, expected);
         const nlohmann::json& m = meta.at("summary");
         next = meta.at("next").get<size_t>();
-        s.frames_tracked = m.at("frames_tracked");
-        s.frames_lost = m.at("frames_lost");
-        s.frames_recovered = m.at("frames_recovered");
         s.frames_skipped = m.at("frames_skipped");
         s.warnings = m.at("warnings").get<std::vector<std::string>>();
         s.growth_stopped_at_frame = m.at("growth_stopped_at_frame");
         seconds_before = m.at("seconds");
-        for (int k = 0; k < kStageCount; ++k) {
-            s.mean_ms[k] = m.at("stage_ms_sum").at(k);
-            stage_count[k] = m.at("stage_count").at(k);
-        }
-        for (const auto& fj : m.at("per_frame")) s.per_frame.push_back(frame_from_json(fj));
+        // Counts and stage sums follow from the frames done.
+        for (const auto& fj : m.at("per_frame")) add_frame(frame_from_json(fj));
         if (s.growth_stopped_at_frame >= 0) scanner.map().set_growth(false);
         s.resumed_at = next;
     } else {
@@ -245,15 +247,10 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
     auto save_checkpoint = [&](double seconds_now) {
         const auto t0 = Clock::now();
         nlohmann::json m;
-        m["frames_tracked"] = s.frames_tracked;
-        m["frames_lost"] = s.frames_lost;
-        m["frames_recovered"] = s.frames_recovered;
         m["frames_skipped"] = s.frames_skipped;
         m["warnings"] = s.warnings;
         m["growth_stopped_at_frame"] = s.growth_stopped_at_frame;
         m["seconds"] = seconds_now;
-        m["stage_ms_sum"] = s.mean_ms;
-        m["stage_count"] = stage_count;
         nlohmann::json frames = nlohmann::json::array();
         for (const auto& f : s.per_frame) frames.push_back(frame_json(f));
         m["per_frame"] = frames;
@@ -285,11 +282,7 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
         // The decode stage is the time the loop waited for the prefetcher: what decoding
         // costs end to end once it overlaps compute.
         r.ms[kDecode] = decode_ms;
-        for (int k = 0; k < kStageCount; ++k)
-            if (r.ms[k] > 0 || k == kDecode) s.mean_ms[k] += r.ms[k], ++stage_count[k];
-        (r.tracked ? s.frames_tracked : s.frames_lost)++;
-        if (r.recovered) ++s.frames_recovered;
-        s.per_frame.push_back(r);
+        add_frame(r);
         if (options.max_map_mb > 0 && r.tracked && scanner.map().growth()) {
             const double mb = double(scanner.map().statistics().memory_bytes) / (1024.0 * 1024.0);
             if (mb > options.max_map_mb) {
