@@ -24,6 +24,10 @@ struct VolumeConfig {
     /// (mean +0.4 mm -> 0 on a 0.3 m sphere at 1 cm voxels), but weights become fractional, so
     /// a single frame may not reach extract_mesh's default min_weight on slanted surfaces.
     bool weight_falloff = false;
+    /// The voxel update runs a row of 8 voxels at a time with AVX2 where the CPU has it (x86-64,
+    /// GCC or clang; checked at run time); false forces the scalar loop. Both give bit-identical
+    /// grids (test_tsdf_simd compares them), so this changes speed only and is not saved.
+    bool vectorised = true;
 };
 
 /// Indexed triangle mesh as plain arrays: marching cubes' output before it becomes a TriMesh.
