@@ -15,6 +15,7 @@
 
 #include "datasets/synth.hpp"
 #include "scanner/scan.hpp"
+#include "synth_cache.hpp"
 #include "temp_dir.hpp"
 
 using namespace vscan;
@@ -29,22 +30,13 @@ Intrinsics small_camera() {
     return K;
 }
 
-/// A 40-frame synthetic sequence at 320 x 240, generated once per build directory. Generated
-/// into a private directory and renamed into place, so test processes running at once never
-/// see a half-written one.
+/// A 40-frame synthetic sequence at 320 x 240 (generated once, tests/synth_cache.hpp).
 fs::path sequence_dir() {
-    const fs::path dir = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_checkpoint_40";
-    if (fs::exists(dir / "groundtruth.txt")) return dir;
-    const fs::path tmp = dir.string() + ".tmp." + std::to_string(::getpid());
     datasets::SynthConfig config;
     config.frames = kFrames;
     config.seed = 3;
     config.K = small_camera();
-    datasets::write_synthetic_sequence(tmp.string(), config);
-    std::error_code ec;
-    fs::rename(tmp, dir, ec);
-    if (ec) fs::remove_all(tmp);  // another process got there first
-    return dir;
+    return test_util::cached_synthetic_sequence("synth_checkpoint_40", config);
 }
 
 TumSequence sequence() {

@@ -10,6 +10,7 @@
 #include "datasets/evaluate.hpp"
 #include "datasets/synth.hpp"
 #include "scanner/scan.hpp"
+#include "synth_cache.hpp"
 
 using namespace vscan;
 namespace fs = std::filesystem;
@@ -22,24 +23,20 @@ constexpr int kCutFirst = 25, kCutLast = 74;  // frames removed: 50 frames, 1.7 
 /// The cached synthetic sequence, and a copy of its lists without frames [kCutFirst, kCutLast]
 /// (the images are shared through symlinks).
 fs::path jump_sequence() {
-    const fs::path base = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_90";
-    if (!fs::exists(base / "groundtruth.txt")) {
-        datasets::SynthConfig config;
-        config.frames = kFrames;
-        config.seed = 1;
-        datasets::write_synthetic_sequence(base.string(), config);
-    }
-    const fs::path jump = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_90_jump";
-    if (!fs::exists(jump / "depth.txt")) {
+    datasets::SynthConfig config;
+    config.frames = kFrames;
+    config.seed = 1;
+    const fs::path base = test_util::cached_synthetic_sequence("synth_90", config);
+    const fs::path done = test_util::test_data_dir() / "synth_90_jump";
+    if (!fs::exists(done / "depth.txt")) {
+        const fs::path jump = test_util::private_tmp(done);
+        fs::remove_all(jump);
         fs::create_directories(jump);
-        for (const char* d : {"rgb", "depth"}) {
-            if (!fs::exists(jump / d)) fs::create_directory_symlink(base / d, jump / d);
-        }
-        fs::copy_file(base / "groundtruth.txt", jump / "groundtruth.txt",
-                      fs::copy_options::overwrite_existing);
+        for (const char* d : {"rgb", "depth"}) fs::create_directory_symlink(base / d, jump / d);
+        fs::copy_file(base / "groundtruth.txt", jump / "groundtruth.txt");
         for (const char* list : {"rgb.txt", "depth.txt"}) {
             std::ifstream in(base / list);
-            std::ofstream out(jump / (std::string(list) + ".tmp"));
+            std::ofstream out(jump / list);
             std::string line;
             int frame = 0;
             while (std::getline(in, line)) {
@@ -50,11 +47,10 @@ fs::path jump_sequence() {
                 if (frame < kCutFirst || frame > kCutLast) out << line << "\n";
                 ++frame;
             }
-            out.close();
-            fs::rename(jump / (std::string(list) + ".tmp"), jump / list);
         }
+        test_util::publish_dir(jump, done, "depth.txt");
     }
-    return jump;
+    return done;
 }
 
 scanner::ScanSummary scan(const fs::path& seq, const std::string& name, bool recovery,

@@ -18,6 +18,7 @@
 #include "scanner/scan.hpp"
 #include "scanner/surfel_map.hpp"
 #include "scanner/tsdf_map.hpp"
+#include "synth_cache.hpp"
 #include "temp_dir.hpp"
 
 using namespace vscan;
@@ -67,16 +68,12 @@ scanner::SurfelConfig unit_weights() {
 
 const Eigen::Isometry3d kIdentity = Eigen::Isometry3d::Identity();
 
-/// The 60-frame synthetic default (written once per build directory).
+/// The 60-frame synthetic default (generated once, tests/synth_cache.hpp).
 fs::path synth_60() {
-    const fs::path seq = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_60";
-    if (!fs::exists(seq / "groundtruth.txt")) {
-        datasets::SynthConfig config;
-        config.frames = 60;
-        config.seed = 1;
-        datasets::write_synthetic_sequence(seq.string(), config);
-    }
-    return seq;
+    datasets::SynthConfig config;
+    config.frames = 60;
+    config.seed = 1;
+    return test_util::cached_synthetic_sequence("synth_60", config);
 }
 
 std::string state_of(const scanner::Map& map) {

@@ -12,6 +12,7 @@
 #include "datasets/synth.hpp"
 #include "io/mesh_io.hpp"
 #include "scanner/scan.hpp"
+#include "synth_cache.hpp"
 
 using namespace vscan;
 namespace fs = std::filesystem;
@@ -19,14 +20,11 @@ namespace fs = std::filesystem;
 // One test: ctest runs every test in its own process, so separate tests would each generate
 // and scan the sequence again.
 TEST(SynthScan, TracksFusesAndMeetsTheAccuracyBounds) {
-    const fs::path seq = fs::path(VSCAN_BINARY_DIR) / "test_data" / "synth_120";
+    datasets::SynthConfig config;
+    config.frames = 120;
+    config.seed = 1;
+    const fs::path seq = test_util::cached_synthetic_sequence("synth_120", config);
     const fs::path out = fs::path(VSCAN_BINARY_DIR) / "test_out" / "synth_120";
-    if (!fs::exists(seq / "groundtruth.txt")) {
-        datasets::SynthConfig config;
-        config.frames = 120;
-        config.seed = 1;
-        datasets::write_synthetic_sequence(seq.string(), config);
-    }
     scanner::ScanOptions opt;
     opt.output_dir = out.string();
     const auto summary =
