@@ -11,6 +11,7 @@
 #include "icp/registration.hpp"
 #include "icp/sparse_icp.hpp"
 #include "io/mesh_io.hpp"
+#include "random_draws.hpp"
 
 namespace vscan::icp {
 namespace {
@@ -30,7 +31,7 @@ PointCloud sample_blob(size_t n, unsigned seed) {
     PointCloud c;
     c.points.reserve(n);
     while (c.points.size() < n) {
-        const Eigen::Vector3f d(g(rng), g(rng), g(rng));
+        const auto d = test_util::draw3<Eigen::Vector3f>([&] { return g(rng); });
         if (d.norm() > 1e-6f) c.points.push_back(blob_point(d.normalized()));
     }
     return c;
@@ -94,12 +95,13 @@ PointCloud degrade(const PointCloud& in, const Degradation& d, const Eigen::Vect
     PointCloud out;
     for (const auto& p : in.points)
         if (p.dot(cut_dir) <= cut)
-            out.points.push_back(p + Eigen::Vector3f(noise(rng), noise(rng), noise(rng)));
+            out.points.push_back(p + test_util::draw3<Eigen::Vector3f>([&] { return noise(rng); }));
     const Eigen::Vector3f mid = 0.5f * (lo + hi), half = 0.6f * (hi - lo);
     std::uniform_real_distribution<float> u(-1, 1);
     const size_t n_out = size_t(d.outliers * double(out.points.size()));
     for (size_t i = 0; i < n_out; ++i)
-        out.points.push_back(mid + half.cwiseProduct(Eigen::Vector3f(u(rng), u(rng), u(rng))));
+        out.points.push_back(
+            mid + half.cwiseProduct(test_util::draw3<Eigen::Vector3f>([&] { return u(rng); })));
     return out;
 }
 
@@ -306,7 +308,7 @@ TEST(PointCloud, NormalsOfASphereAreRadial) {
     std::mt19937 rng(7);
     std::normal_distribution<float> g(0, 1);
     for (int i = 0; i < 5000; ++i)
-        c.points.push_back(Eigen::Vector3f(g(rng), g(rng), g(rng)).normalized());
+        c.points.push_back(test_util::draw3<Eigen::Vector3f>([&] { return g(rng); }).normalized());
     estimate_normals(c, 12);
     for (size_t i = 0; i < c.size(); ++i) EXPECT_GT(c.normals[i].dot(c.points[i]), 0.99f);
     const PointCloud d = voxel_downsample(c, 0.2f);

@@ -10,6 +10,7 @@
 #include <random>
 
 #include "io/trajectory.hpp"
+#include "random_draws.hpp"
 
 namespace fs = std::filesystem;
 using namespace vscan;
@@ -20,11 +21,11 @@ using vscan::test_util::TempDir;
 
 Eigen::Isometry3d random_pose(std::mt19937& rng) {
     std::normal_distribution<double> n(0.0, 1.0);
-    Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));
+    Eigen::Quaterniond q = test_util::draw4<Eigen::Quaterniond>([&] { return n(rng); });
     q.normalize();
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
     T.linear() = q.toRotationMatrix();
-    T.translation() = Eigen::Vector3d(n(rng), n(rng), n(rng)) * 3.0;
+    T.translation() = test_util::draw3<Eigen::Vector3d>([&] { return n(rng); }) * 3.0;
     return T;
 }
 

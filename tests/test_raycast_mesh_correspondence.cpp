@@ -58,7 +58,8 @@ TEST(MeshCorrespondence, AgreesWithBruteForceOnABox) {
     std::mt19937 rng(3);
     std::uniform_real_distribution<float> u(-0.5f, 2.5f);
     for (int k = 0; k < 500; ++k) {
-        const Eigen::Vector3f q(u(rng), u(rng) * 0.5f, u(rng) * 0.3f);
+        const float qz = u(rng), qy = u(rng), qx = u(rng);  // in GCC's order, see random_draws.hpp
+        const Eigen::Vector3f q(qx, qy * 0.5f, qz * 0.3f);
         float best = INFINITY;
         for (auto f : mesh.faces()) {
             Eigen::Vector3f p[3];

@@ -7,6 +7,7 @@
 #include <random>
 #include <set>
 
+#include "random_draws.hpp"
 #include "test_tsdf_scenes.hpp"
 #include "tsdf/marching_cubes_tables.hpp"
 #include "tsdf/volume.hpp"
@@ -67,8 +68,9 @@ TEST(MarchingCubesTable, TrianglesFacePositiveValuesForLinearFields) {
     std::uniform_real_distribution<double> uni(0.1, 0.9);
     int checked = 0;
     for (int trial = 0; trial < 20000; ++trial) {
-        const Eigen::Vector3d n = Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized();
-        const Eigen::Vector3d c(uni(rng), uni(rng), uni(rng));
+        const Eigen::Vector3d n =
+            test_util::draw3<Eigen::Vector3d>([&] { return gauss(rng); }).normalized();
+        const auto c = test_util::draw3<Eigen::Vector3d>([&] { return uni(rng); });
         double f[8];
         int config = 0;
         for (int k = 0; k < 8; ++k) {

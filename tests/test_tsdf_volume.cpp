@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <random>
 
+#include "random_draws.hpp"
 #include "test_tsdf_scenes.hpp"
 #include "tsdf/volume.hpp"
 
@@ -143,7 +144,7 @@ RadiusError sphere_radius_error(const VolumeConfig& cfg, int views) {
     const int n = 200;
     for (int i = 0; i < n; ++i) {
         const Eigen::Vector3f dir =
-            Eigen::Vector3f(gauss(rng), gauss(rng), gauss(rng)).normalized();
+            test_util::draw3<Eigen::Vector3f>([&] { return gauss(rng); }).normalized();
         Eigen::Vector3f hit;
         EXPECT_TRUE(zero_crossing(vol, dir * 0.36f, dir * 0.24f, hit)) << dir.transpose();
         const double e = double(hit.norm()) - r;
@@ -252,7 +253,7 @@ TEST(TsdfVolume, SaveLoadRoundTrip) {
     std::uniform_real_distribution<float> uni(-0.35f, 0.35f);
     int compared = 0;
     for (int i = 0; i < 2000; ++i) {
-        const Eigen::Vector3f p(uni(rng), uni(rng), uni(rng));
+        const auto p = test_util::draw3<Eigen::Vector3f>([&] { return uni(rng); });
         float a = 0, b = 0;
         const bool ok_a = vol.sample(p, a), ok_b = back.sample(p, b);
         ASSERT_EQ(ok_a, ok_b);
