@@ -279,9 +279,12 @@ void normal_row(const float* __restrict zt, const float* __restrict zc, const fl
         // Branch-free tests in the integer domain (bits of non-negative floats order like the
         // floats; depth is >= 0, never NaN): all five depths valid, no step to a neighbour.
         const int32_t max_step = bits(step_per_metre * z);
-        ok[u] = (bits(z) > 0) & (bits(zl) > 0) & (bits(zr) > 0) & (bits(zu) > 0) & (bits(zd) > 0) &
-                (bits(std::fabs(zl - z)) <= max_step) & (bits(std::fabs(zr - z)) <= max_step) &
-                (bits(std::fabs(zu - z)) <= max_step) & (bits(std::fabs(zd - z)) <= max_step);
+        // Bitwise & on 0/1 ints, not &&: no branches.
+        const auto i = [](bool b) { return int32_t(b); };
+        ok[u] = i(bits(z) > 0) & i(bits(zl) > 0) & i(bits(zr) > 0) & i(bits(zu) > 0) &
+                i(bits(zd) > 0) & i(bits(std::fabs(zl - z)) <= max_step) &
+                i(bits(std::fabs(zr - z)) <= max_step) & i(bits(std::fabs(zu - z)) <= max_step) &
+                i(bits(std::fabs(zd - z)) <= max_step);
         // Towards the camera, n . V < 0 with V = z (x, y, 1); bits > 0 means c . V > 0.
         const float sign = bits(cx * X[u] + cy * yc + cz) > 0 ? -1.0f : 1.0f;
         nx[u] = sign * cx;

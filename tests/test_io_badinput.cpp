@@ -483,7 +483,8 @@ TEST(BadMesh, CorruptFilesAreNamedNotCrashed) {
     for (const auto& [name, text] : cases) {
         write_text(dir.file(name), text);
         // Either a mesh (OpenMesh skips what it cannot use) or an error naming the file.
-        const std::string e = error_of([&] { (void)read_mesh(dir.file(name)); });
+        const std::string path = dir.file(name);  // clang 14 cannot capture a structured binding
+        const std::string e = error_of([&] { (void)read_mesh(path); });
         if (!e.empty()) {
             EXPECT_TRUE(contains(e, dir.file(name))) << name << ": " << e;
         }
@@ -511,7 +512,8 @@ TEST(BadMesh, FuzzerFindingsAreRefusedOrReadSafely) {
     };
     for (const auto& [name, text] : refused) {
         write_text(dir.file(name), text);
-        const std::string e = error_of([&] { (void)read_mesh(dir.file(name)); });
+        const std::string path = dir.file(name);  // clang 14 cannot capture a structured binding
+        const std::string e = error_of([&] { (void)read_mesh(path); });
         EXPECT_TRUE(contains(e, dir.file(name))) << name << ": " << e;
     }
     // Float colours outside [0, 1] (undefined behaviour in OpenMesh's cast) are clamped.
