@@ -35,14 +35,16 @@ struct ProjectiveIcpConfig {
     float max_distance = 0.10f;                ///< metres, correspondence gate
     float max_normal_angle_deg = 30.0f;        ///< normal-angle gate
     float huber_delta = 0.01f;                 ///< metres, robust weight on the residual
-    double tolerance = 1e-6;                   ///< stop a level when |dx| (rad, m) falls below
-    bool deterministic = true;                 ///< result independent of the thread count
+    /// Stop a level when |dx| (rad, m) falls below: 10 um / 10 urad, far under the sensor's
+    /// noise (1e-6 ran two more iterations a frame for the same ATE on all three benchmarks).
+    double tolerance = 1e-5;
+    bool deterministic = true;  ///< result independent of the thread count
     /// Weight w of the photometric term in E = sum rho(r_plane) + w sum rho_c(r_photo), with
     /// r_photo an intensity difference in [0, 1] units (0: geometry only). Used at levels where
     /// both the source level and the model have an intensity image.
     float color_weight = 0.0f;
     float color_huber_delta = 0.1f;  ///< intensity units: robust weight on r_photo
-    int color_min_level = 0;  ///< the photometric term runs at levels >= this (0: all)
+    int color_min_level = 0;         ///< the photometric term runs at levels >= this (0: all)
     /// Weights each point-to-plane row by the depth sensor's axial noise at depth z (of the
     /// model point, in the model camera: the measured depth would correlate the weight with
     /// the noise), relative to 1 m: r' = r sigma(1) / sigma(z), sigma(z) = 0.0012 + 0.0019 (z -
