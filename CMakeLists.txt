@@ -17,6 +17,13 @@ option(VSCAN_FUZZ "Build the libFuzzer targets in tests/fuzz (clang; tools/fuzz.
 if(VSCAN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    # At -O1 with ASan clang does not vectorise the loops marked `vectorize(assume_safety)` and
+    # says so; the pragma is for the optimised build.
+    add_compile_options(-Wno-pass-failed)
+    # Findings in dependencies' headers that are theirs to fix (tools/sanitize_ignorelist.txt).
+    add_compile_options(-fsanitize-ignorelist=${CMAKE_SOURCE_DIR}/tools/sanitize_ignorelist.txt)
+  endif()
 endif()
 
 # Debian's libopenvdb-dev ships FindOpenVDB.cmake in its multiarch cmake/OpenVDB folder.

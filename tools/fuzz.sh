@@ -7,8 +7,9 @@
 #   tools/fuzz.sh 20              # 20 s each
 #   tools/fuzz.sh 300 fuzz_lists  # one target, 5 minutes
 #
-# Needs clang and libclang-rt-dev (tools/setup.sh --fuzz installs them). Findings are left in
-# build-fuzz/findings/<target>/ (crash-*, leak-*, timeout-*, oom-*); reproduce one with
+# Needs clang and libclang-rt-dev: it runs tools/setup.sh --clang, which installs them.
+# Findings are left in build-fuzz/findings/<target>/ (crash-*, leak-*, timeout-*, oom-*);
+# reproduce one with
 #   build-fuzz/tests/fuzz/<target> build-fuzz/findings/<target>/crash-...
 # New inputs that raise coverage go to build-fuzz/corpus/<target>/; copy the small, interesting
 # ones into tests/fuzz/corpus/<name>/ to keep them as seeds.
@@ -19,9 +20,10 @@ shift || true
 BUILD="${VSCAN_FUZZ_BUILD:-$REPO/build-fuzz}"
 JOBS="${JOBS:-2}"
 
+"$REPO/tools/setup.sh" --clang
 CXX_BIN="${CXX_FUZZ:-$(command -v clang++ || command -v clang++-14 || true)}"
 if [ -z "$CXX_BIN" ]; then
-  echo "fuzz: clang++ not found (tools/setup.sh --fuzz installs clang and libclang-rt-dev)" >&2
+  echo "fuzz: clang++ not found (tools/setup.sh --clang installs clang and libclang-rt-dev)" >&2
   exit 2
 fi
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Builds everything with AddressSanitizer + UndefinedBehaviorSanitizer (VSCAN_SANITIZE=ON, gcc,
-# RelWithDebInfo) in build-asan and runs the test suite under ctest; any sanitizer report fails
+# Builds everything with AddressSanitizer + UndefinedBehaviorSanitizer (VSCAN_SANITIZE=ON, clang,
+# -O1 -g1) in build-asan and runs the test suite under ctest; any sanitizer report fails
 # the test that triggered it (halt_on_error). Prints how long the build and the tests took.
 #
 #   tools/sanitize.sh                          # everything but the long real-data scans
@@ -17,6 +17,12 @@ JOBS="${JOBS:-2}"
 # slower) they would dominate CI. They run in the normal build.
 EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences}"
 
+# The synthetic sequences the scan tests share are read from the release build's cache
+# (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
+# them under ASan took most of this run's time. The generator is still sanitized by the
+# datasets tests, which generate their own.
+export VSCAN_TEST_DATA="${VSCAN_TEST_DATA:-$REPO/build/test_data}"
+
 # detect_leaks=0: see docs/ROBUSTNESS.md ("Sanitizers") for why leaks are not checked here.
 # These are exported before the build too: gtest_discover_tests runs each test binary at build
 # time, so a sanitizer report there fails the build.
@@ -24,7 +30,14 @@ export ASAN_OPTIONS="${ASAN_OPTIONS:-halt_on_error=1:abort_on_error=1:detect_lea
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}"
 
 start=$(date +%s)
-cmake -S "$REPO" -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVSCAN_SANITIZE=ON >/dev/null
+# clang -O1 -g1: the instrumented build compiles about 3x faster than gcc -O2 (a measured heavy
+# file: 205 s vs 694 s, gcc -O1 319 s), and -O1 is ASan's recommended level; -g1 gives the
+# stack traces their line numbers. The micro-benchmarks are not tests: not built here.
+"$REPO/tools/setup.sh" --clang
+CXX_BIN="${CXX_SANITIZE:-$(command -v clang++ || command -v clang++-14)}"
+cmake -S "$REPO" -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER="$CXX_BIN" \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DVSCAN_SANITIZE=ON \
+    -DVSCAN_BUILD_BENCHMARKS=OFF >/dev/null
 cmake --build "$BUILD" -j"$JOBS"
 built=$(date +%s)
 echo "sanitize: build took $((built - start)) s"

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages vscan needs, only those that are missing.
 # This script is the single source of what the project installs.
-# Options: --fuzz also installs clang and its runtime (libFuzzer, sanitizers) for tools/fuzz.sh;
-# normal builds use gcc and do not need them.
+# Options: --clang also installs clang and its runtime (libFuzzer, sanitizers) for
+# tools/sanitize.sh and tools/fuzz.sh; normal builds use gcc and do not need them.
 set -euo pipefail
 packages=(
   build-essential cmake pkg-config
@@ -12,8 +12,8 @@ packages=(
 )
 for arg in "$@"; do
   case "$arg" in
-    --fuzz) packages+=(clang libclang-rt-14-dev) ;;  # Debian 12's clang is 14
-    *) echo "setup: unknown option '$arg' (known: --fuzz)" >&2; exit 2 ;;
+    --clang) packages+=(clang libclang-rt-14-dev) ;;  # Debian 12's clang is 14
+    *) echo "setup: unknown option '$arg' (known: --clang)" >&2; exit 2 ;;
   esac
 done
 missing=()
