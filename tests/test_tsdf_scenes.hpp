@@ -115,7 +115,7 @@ inline DepthImage render_depth(const Shape& shape, const Intrinsics& K,
     return depth;
 }
 
-/// Colour image from a colour-of-world-point function, black where depth is 0.
+/// Colour image from a colour-of-world-point function, black where depth is 0 or NaN.
 inline ColorImage render_color(const DepthImage& depth, const Intrinsics& K,
                                const Eigen::Isometry3d& T_world_camera,
                                const std::function<Rgb8(const Eigen::Vector3d&)>& color_at) {
@@ -123,7 +123,7 @@ inline ColorImage render_color(const DepthImage& depth, const Intrinsics& K,
     for (int v = 0; v < K.height; ++v) {
         for (int u = 0; u < K.width; ++u) {
             const float z = depth(u, v);
-            if (z <= 0) continue;
+            if (!(z > 0)) continue;  // NaN too: no point to colour
             const Eigen::Vector3d p_cam((u - K.cx) / K.fx * z, (v - K.cy) / K.fy * z, z);
             color(u, v) = color_at(T_world_camera * p_cam);
         }
