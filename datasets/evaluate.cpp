@@ -7,8 +7,8 @@
 #include <stdexcept>
 #include <string>
 
-#include <Eigen/SVD>
 #include <tbb/parallel_for.h>
+#include <Eigen/SVD>
 
 #include "io/association.hpp"
 #include "raycast/mesh_raycast.hpp"
@@ -120,10 +120,10 @@ RpeResult compute_rpe(const Trajectory& gt, const Trajectory& est, double delta,
             if (j + 1 == m.size()) break;
         }
         if (j >= m.size() || j == i) break;
-        const Eigen::Isometry3d Q = gt[m[i].first].T_world_camera.inverse() *
-                                    gt[m[j].first].T_world_camera;
-        const Eigen::Isometry3d P = est[m[i].second].T_world_camera.inverse() *
-                                    est[m[j].second].T_world_camera;
+        const Eigen::Isometry3d Q =
+            gt[m[i].first].T_world_camera.inverse() * gt[m[j].first].T_world_camera;
+        const Eigen::Isometry3d P =
+            est[m[i].second].T_world_camera.inverse() * est[m[j].second].T_world_camera;
         const Eigen::Isometry3d E = Q.inverse() * P;
         et.push_back(E.translation().norm());
         er.push_back(Eigen::AngleAxisd(E.rotation()).angle() * 180.0 / M_PI);
@@ -137,11 +137,9 @@ RpeResult compute_rpe(const Trajectory& gt, const Trajectory& est, double delta,
     return r;
 }
 
-Eigen::Isometry3d align_poses(const Trajectory& gt, const Trajectory& est,
-                              double max_difference) {
+Eigen::Isometry3d align_poses(const Trajectory& gt, const Trajectory& est, double max_difference) {
     const auto matches = match_stamps(gt, est, max_difference);
-    if (matches.empty())
-        throw std::invalid_argument("no poses match between the trajectories");
+    if (matches.empty()) throw std::invalid_argument("no poses match between the trajectories");
     // Chordal L2 mean of the rotations of T_gt_i · T_est_i⁻¹: average the rotation matrices
     // and project onto SO(3).
     Eigen::Matrix3d R_sum = Eigen::Matrix3d::Zero();
@@ -194,8 +192,7 @@ std::vector<Eigen::Vector3f> sample_surface(const TriMesh& mesh, size_t n, uint3
     return pts;
 }
 
-MeshAccuracy compare_meshes(const TriMesh& mesh, const TriMesh& gt, size_t samples,
-                            uint32_t seed) {
+MeshAccuracy compare_meshes(const TriMesh& mesh, const TriMesh& gt, size_t samples, uint32_t seed) {
     MeshAccuracy r;
     const raycast::MeshScene gt_scene(gt), mesh_scene(mesh);
     auto distances = [](const raycast::MeshScene& scene, const std::vector<Eigen::Vector3f>& pts) {

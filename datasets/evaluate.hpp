@@ -20,9 +20,9 @@ struct ErrorStats {
 ErrorStats error_stats(std::vector<double> errors);
 
 struct AteResult {
-    ErrorStats error;                                 ///< metres, per matched pose
-    std::vector<std::pair<size_t, size_t>> matches;   ///< (gt index, est index)
-    std::vector<double> errors;                       ///< per match, in match order
+    ErrorStats error;                                        ///< metres, per matched pose
+    std::vector<std::pair<size_t, size_t>> matches;          ///< (gt index, est index)
+    std::vector<double> errors;                              ///< per match, in match order
     Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  ///< gt ≈ s R est + t
     Eigen::Vector3d translation = Eigen::Vector3d::Zero();
     double scale = 1.0;
@@ -56,7 +56,7 @@ Eigen::Isometry3d align_poses(const Trajectory& gt, const Trajectory& est,
                               double max_difference = 0.02);
 
 struct MeshAccuracy {
-    ErrorStats accuracy;           ///< distance mesh → GT (samples on the mesh), metres
+    ErrorStats accuracy;  ///< distance mesh → GT (samples on the mesh), metres
     double accuracy_p90 = 0;
     ErrorStats completeness_dist;  ///< distance GT → mesh (samples on the GT), metres
     double completeness_1cm = 0, completeness_2cm = 0, completeness_5cm = 0;  ///< fractions

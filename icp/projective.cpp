@@ -41,7 +41,7 @@ struct Association {
     float huber_delta = 0;
     float color_weight = 0;  ///< 0: no photometric rows
     float color_huber_delta = 0;
-    float noise_weighting = 0;  ///< exponent of sigma(1) / sigma(z) on the residual
+    float noise_weighting = 0;        ///< exponent of sigma(1) / sigma(z) on the residual
     float model_z[4] = {0, 0, 0, 0};  ///< third row of T_model_world: z of a model point
     Eigen::Matrix3f R_world_model = Eigen::Matrix3f::Identity();  ///< model camera -> world
 };
@@ -357,7 +357,7 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
             Association a = make_association(T, model, config, pivot);
             const IntensityModel* level_intensity =
                 intensity && source.intensity && l >= config.color_min_level ? &*intensity
-                                                                              : nullptr;
+                                                                             : nullptr;
             if (level_intensity) a.color_weight = config.color_weight;
             if (l > config.noise_max_level) a.noise_weighting = 0.0f;
             const LinearSystem6 system = reduce_rows<6>(

@@ -41,8 +41,7 @@ cv::Mat read_image(const std::string& path, int flags, const char* what) {
     }
     // A FIFO or device (a list naming /dev/stdin) would block or never end.
     if (!std::filesystem::is_regular_file(path, ec)) {
-        throw std::runtime_error(std::string(what) + " image '" + path +
-                                 "' is not a regular file");
+        throw std::runtime_error(std::string(what) + " image '" + path + "' is not a regular file");
     }
     if (std::filesystem::file_size(path, ec) == 0 && !ec) {
         throw std::runtime_error(std::string(what) + " image '" + path + "' is empty (0 bytes)");

@@ -25,8 +25,7 @@ int main(int argc, char** argv) {
         vscan::cli::add_synth_command(app), vscan::cli::add_scan_command(app),
         vscan::cli::add_mesh_command(app),  vscan::cli::add_render_command(app),
         vscan::cli::add_eval_command(app),  vscan::cli::add_bench_command(app),
-        vscan::cli::add_flow_command(app),
-        vscan::cli::add_align_command(app),
+        vscan::cli::add_flow_command(app),  vscan::cli::add_align_command(app),
     };
     CLI11_PARSE(app, argc, argv);
     try {

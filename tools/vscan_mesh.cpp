@@ -15,7 +15,9 @@ Command add_mesh_command(CLI::App& app) {
     auto a = std::make_shared<Args>();
     auto* c = app.add_subcommand("mesh", "Extract a mesh from a saved map (.vdb)");
     c->footer("Example:\n  vscan mesh out/map.vdb -o out/mesh.glb");
-    c->add_option("map", a->map, "map.vdb written by vscan scan")->required()->check(CLI::ExistingFile);
+    c->add_option("map", a->map, "map.vdb written by vscan scan")
+        ->required()
+        ->check(CLI::ExistingFile);
     c->add_option("-o,--output", a->output, "Mesh file: .ply, .glb, .obj or .off")
         ->capture_default_str();
     c->add_option("--min-weight", a->min_weight, "Skip surface observed fewer times")
