@@ -17,14 +17,6 @@ namespace {
 using test::look_at;
 using test::make_intrinsics;
 
-bool cpu_has_avx2() {
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-    return __builtin_cpu_supports("avx2");
-#else
-    return false;
-#endif
-}
-
 /// A room with a sphere and a slanted plane in it, seen from inside: depth edges (sphere and
 /// plane against the walls), voxels behind the camera and outside the image in touched leaves.
 test::Shape make_scene() {
@@ -117,14 +109,14 @@ void fuse_and_compare(VolumeConfig cfg, const Intrinsics& K, int frames) {
 }
 
 TEST(TsdfSimd, VectorisedUpdateIsBitwiseTheScalarOne) {
-    if (!cpu_has_avx2()) GTEST_SKIP() << "CPU without AVX2: only the scalar loop runs";
+    if (!avx2_update_available()) GTEST_SKIP() << "CPU without AVX2: only the scalar loop runs";
     VolumeConfig cfg;
     cfg.max_weight = 4.0f;  // reached within the 6 frames: the cap is exercised
     fuse_and_compare(cfg, make_intrinsics(320, 240, 262.5), 6);
 }
 
 TEST(TsdfSimd, VectorisedUpdateIsBitwiseTheScalarOneWithWeightFalloff) {
-    if (!cpu_has_avx2()) GTEST_SKIP() << "CPU without AVX2: only the scalar loop runs";
+    if (!avx2_update_available()) GTEST_SKIP() << "CPU without AVX2: only the scalar loop runs";
     VolumeConfig cfg;
     cfg.weight_falloff = true;  // fractional weights behind the surface
     cfg.voxel_size = 0.02f;
@@ -134,7 +126,7 @@ TEST(TsdfSimd, VectorisedUpdateIsBitwiseTheScalarOneWithWeightFalloff) {
 }
 
 TEST(TsdfSimd, VectorisedUpdateWithoutColourImage) {
-    if (!cpu_has_avx2()) GTEST_SKIP() << "CPU without AVX2: only the scalar loop runs";
+    if (!avx2_update_available()) GTEST_SKIP() << "CPU without AVX2: only the scalar loop runs";
     const test::Shape shape = make_scene();
     const Intrinsics K = make_intrinsics(320, 240, 262.5);
     VolumeConfig cfg;

@@ -663,18 +663,22 @@ __attribute__((target("avx2"))) void update_leaf_avx2(const LeafTriple& leaf, co
 }
 #endif
 
-/// The AVX2 update where the CPU has it and the config asks for it, else the scalar loop.
-void update_leaf(const LeafTriple& leaf, const FrameData& f, const VolumeConfig& cfg) {
+/// Whether integrate runs the AVX2 update for this config and image: the CPU has AVX2, the config
+/// asks for it, and the image has 2 x 2 pixels at least (as interpolate_depth assumes) and fewer
+/// than 2^31 (32-bit gather indices).
+bool use_avx2(const VolumeConfig& cfg, const DepthImage& d) {
+    return cfg.vectorised && avx2_update_available() && d.width >= 2 && d.height >= 2 &&
+           size_t(d.width) * size_t(d.height) < size_t(INT_MAX) - size_t(d.width);
+}
+
+void update_leaf(const LeafTriple& leaf, const FrameData& f, const VolumeConfig& cfg, bool avx2) {
 #if VSCAN_TSDF_AVX2
-    static const bool has_avx2 = __builtin_cpu_supports("avx2");
-    // 32-bit gather indices: the image must have fewer than 2^31 pixels (and 2 x 2 at least,
-    // as interpolate_depth assumes).
-    const DepthImage& d = *f.depth;
-    if (cfg.vectorised && has_avx2 && d.width >= 2 && d.height >= 2 &&
-        size_t(d.width) * size_t(d.height) < size_t(INT_MAX) - size_t(d.width)) {
+    if (avx2) {
         update_leaf_avx2(leaf, f, cfg);
         return;
     }
+#else
+    (void)avx2;
 #endif
     update_leaf_scalar(leaf, f, cfg);
 }
@@ -686,6 +690,15 @@ float read_float_meta(const openvdb::MetaMap& meta, const std::string& name, flo
 }
 
 }  // namespace
+
+bool avx2_update_available() {
+#if VSCAN_TSDF_AVX2
+    static const bool has_avx2 = __builtin_cpu_supports("avx2");
+    return has_avx2;
+#else
+    return false;
+#endif
+}
 
 Volume::Volume(const VolumeConfig& config) : config_(config) {
     validate(config_);
@@ -738,9 +751,10 @@ IntegrateStats Volume::integrate(const DepthImage& depth, const ColorImage& colo
     frame.fy = float(K.fy);
     frame.cx = float(K.cx);
     frame.cy = float(K.cy);
+    const bool avx2 = use_avx2(config_, depth);  // once a frame, not per leaf
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 4), [&](const auto& r) {
         for (size_t i = r.begin(); i != r.end(); ++i) {
-            update_leaf(leaves[i], frame, config_);
+            update_leaf(leaves[i], frame, config_, avx2);
         }
     });
 

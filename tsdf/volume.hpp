@@ -30,6 +30,10 @@ struct VolumeConfig {
     bool vectorised = true;
 };
 
+/// @brief Whether this build and CPU have the AVX2 voxel update (x86-64, GCC or clang, a CPU
+/// with AVX2; checked once at run time). Without it `vectorised` has no effect.
+[[nodiscard]] bool avx2_update_available();
+
 /// Indexed triangle mesh as plain arrays: marching cubes' output before it becomes a TriMesh.
 struct MeshArrays {
     std::vector<Eigen::Vector3f> positions;  ///< world frame, metres
