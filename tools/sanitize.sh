@@ -3,7 +3,7 @@
 # -O1 -g1) in build-asan and runs the test suite under ctest; any sanitizer report fails
 # the test that triggered it (halt_on_error). Prints how long the build and the tests took.
 #
-#   tools/sanitize.sh                          # everything but the long real-data scans
+#   tools/sanitize.sh                          # everything but the long scans (below)
 #   VSCAN_SANITIZE_EXCLUDE= tools/sanitize.sh  # everything
 #   tools/sanitize.sh -R Io                    # extra arguments go to ctest
 #
@@ -13,9 +13,12 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BUILD="${VSCAN_ASAN_BUILD:-$REPO/build-asan}"
 JOBS="${JOBS:-2}"
-# The real-data scans (ctest -R RealSequences) run minutes of frames; under ASan (about 2-3x
-# slower) they would dominate CI. They run in the normal build.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences}"
+# Excluded by default: the real-data scans (RealSequences) and the two long synthetic accuracy
+# scans (SynthScan 120 frames, SurfelScan 60 frames). Under ASan they took about 3 and 2.8 min each
+# (clean clone, session 4) and repeat per frame the code that shorter sanitized tests already run:
+# the ScannerCheckpoint scans (TSDF tracking, fusion, raycast, meshing, every writer) and the
+# SurfelMap tests. Their accuracy bounds are checked in the normal build.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
