@@ -127,10 +127,12 @@ struct RowAccumulator {
 /// ranges and the order in which they are joined depend only on `rows` and `grain`, so the
 /// floating-point result is bitwise identical for any number of threads. Otherwise a plain
 /// tbb::parallel_reduce (marginally faster, run-to-run differences in the last bits).
-template <int N, class RowFn>
-[[nodiscard]] LinearSystem<N> reduce_rows(int rows, const RowFn& row_fn, bool deterministic = true,
-                                          int grain = 4) {
-    using System = LinearSystem<N>;
+///
+/// System is LinearSystem<N> by default; any default-constructible type with operator+= (for
+/// example several systems side by side) is reduced the same way.
+template <int N, class RowFn, class System = LinearSystem<N>>
+[[nodiscard]] System reduce_rows(int rows, const RowFn& row_fn, bool deterministic = true,
+                                 int grain = 4) {
     const tbb::blocked_range<int> range(0, rows, grain);
     const auto body = [&](const tbb::blocked_range<int>& r, System s) {
         for (int row = r.begin(); row != r.end(); ++row) row_fn(row, s);

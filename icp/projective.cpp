@@ -39,7 +39,7 @@ struct Association {
     float max_distance_sq = 0;
     float min_normal_cos = 0;
     float huber_delta = 0;
-    float color_weight = 0;  ///< 0: no photometric rows
+    bool photometric = false;  ///< photometric rows into their own system
     float color_huber_delta = 0;
     float noise_weighting = 0;        ///< exponent of sigma(1) / sigma(z) on the residual
     float model_z[4] = {0, 0, 0, 0};  ///< third row of T_model_world: z of a model point
@@ -101,6 +101,17 @@ struct IntensityModel {
 
 constexpr int kChunk = 256;  // source pixels per block
 using Accumulator = RowAccumulator<6, kChunk>;
+
+/// The two terms' normal equations, kept apart so that their balance can be set from their
+/// own residuals once the pass is done (see align_projective).
+struct Systems {
+    LinearSystem6 geometric, photometric;
+    Systems& operator+=(const Systems& o) {
+        geometric += o.geometric;
+        photometric += o.photometric;
+        return *this;
+    }
+};
 
 /// One block of source pixels in structure of arrays (SSE2 has no shuffle for the stride-3
 /// loads of Vector3f), ~16 KB on the stack.
@@ -198,8 +209,9 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
 
 /// Photometric rows for the geometric inliers of a block (see align_projective): r = I_model(x)
 /// - I_source(p) at the continuous model pixel x of p, Jacobian [((p_w - c) x g)^T, g^T] with
-/// g = R_world_model J_project(p_m)^T grad I_model(x). Rows sqrt(w) [J r] into X, zeros where
-/// there is no row; returns the number of rows.
+/// g = R_world_model J_project(p_m)^T grad I_model(x). Rows sqrt(w) [J r] into X (w the Huber
+/// weight alone: the balance against the geometric term is set per linearisation, see
+/// Systems), zeros where there is no row; returns the number of rows.
 int photometric_block(const Association& a, int m, const float* source_intensity,
                       const IntensityModel& model, const Block& b, Accumulator::Buffer& X) {
     const Eigen::Vector3f pivot = a.pivot;
@@ -220,8 +232,7 @@ int photometric_block(const Association& a, int m, const float* source_intensity
         const Eigen::Vector3f arm(b.pw[0][k] - pivot.x(), b.pw[1][k] - pivot.y(),
                                   b.pw[2][k] - pivot.z());
         const Eigen::Vector3f rot = arm.cross(g);
-        const float s =
-            std::sqrt(a.color_weight * RobustKernel::huber_weight(r, a.color_huber_delta));
+        const float s = std::sqrt(RobustKernel::huber_weight(r, a.color_huber_delta));
         X(k, 0) = s * rot.x();
         X(k, 1) = s * rot.y();
         X(k, 2) = s * rot.z();
@@ -240,9 +251,10 @@ int photometric_block(const Association& a, int m, const float* source_intensity
 /// Per block of source pixels: copy to structure of arrays; pass A (project_block); pass B,
 /// the one random access: gather the model vertex and normal at each index (NaN outside,
 /// which every gate rejects); pass C (residual_block) straight into the accumulator's columns.
-/// A and C are plain loops over arrays that the compiler vectorises.
+/// A and C are plain loops over arrays that the compiler vectorises. With `intensity`, the
+/// photometric rows of the geometric inliers follow; without `geometric`, only they are added.
 void accumulate_row(const Association& a, const SourceLevel& source, const ProjectiveModel& model,
-                    const IntensityModel* intensity, int row, LinearSystem6& system) {
+                    const IntensityModel* intensity, bool geometric, int row, Systems& systems) {
     const float* vertices = source.vertices->row(row)->data();
     const float* normals = source.normals ? source.normals->row(row)->data() : nullptr;
     const Eigen::Vector3f* model_vertices = model.vertices->data.data();
@@ -270,13 +282,47 @@ void accumulate_row(const Association& a, const SourceLevel& source, const Proje
         int inliers = 0;
         for (int k = 0; k < m; ++k) inliers += b.inlier[k];
         const double sum_r2 = Eigen::Map<const Eigen::VectorXf>(b.r, m).squaredNorm();
-        acc.commit(m, size_t(inliers), sum_r2, system);
+        if (geometric) acc.commit(m, size_t(inliers), sum_r2, systems.geometric);
         if (intensity) {
-            // Extra rows that change the step, not the geometric count or RMSE.
-            if (photometric_block(a, m, source.intensity->row(row) + u0, *intensity, b, acc.X))
-                acc.commit(m, 0, 0.0, system);
+            const int rows =
+                photometric_block(a, m, source.intensity->row(row) + u0, *intensity, b, acc.X);
+            if (rows) acc.commit(m, size_t(rows), 0.0, systems.photometric);
         }
     }
+}
+
+/// The photometric rows' weight against the geometric ones: lambda sigma_g^2 / sigma_p^2, each
+/// sigma^2 the mean robust-weighted square residual of its own term in a linearisation
+/// (sigma_g in metres, after the noise weighting; sigma_p in intensity units). Each term is so
+/// weighted by its inverse variance, as a maximum-likelihood fit of both would be, and lambda
+/// is the relative trust: where depth is precise and the fused colour blurred (the synthetic
+/// scenes) the photometric term fades; where the geometric residuals are large (fast motion,
+/// rolling shutter) it takes over.
+double photometric_weight(const Systems& s, double lambda) {
+    if (lambda <= 0 || s.photometric.count == 0 || s.geometric.count == 0) return 0.0;
+    // Floors: no term is trusted beyond its measurement's resolution, 0.5 mm of depth (the
+    // bilateral-filtered Kinect at 1 m is ~1 mm) and one 8-bit grey level; without them a
+    // noise-free fit drives a variance to 0 and the other term's weight with it.
+    constexpr double kMinVarGeometric = 0.0005 * 0.0005;
+    constexpr double kMinVarPhotometric = (1.0 / 255) * (1.0 / 255);
+    const double var_g = std::max(kMinVarGeometric, s.geometric.cost / double(s.geometric.count));
+    const double var_p =
+        std::max(kMinVarPhotometric, s.photometric.cost / double(s.photometric.count));
+    const double w = lambda * var_g / var_p;
+    return std::isfinite(w) ? w : 0.0;
+}
+
+/// The source level whose photometric rows pair with source level l: l itself, or, where l is
+/// finer than the model's intensity image, the level of that image's resolution (the
+/// prediction is often raycast at half resolution). A model pixel then meets a source pixel
+/// of its own footprint (a 2x2 average of the finer intensities, not one sharp pixel of the
+/// four), and the term costs a quarter per level of difference.
+int photometric_level(const std::vector<SourceLevel>& levels, const ProjectiveModel& model, int l) {
+    if (!model.intensity) return l;
+    for (int k = l; k < int(levels.size()); ++k) {
+        if (levels[size_t(k)].vertices->width <= model.intensity->width) return k;
+    }
+    return l;
 }
 
 size_t count_valid(const PointMap& vertices) {
@@ -336,8 +382,9 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
     std::optional<IntensityModel> intensity;
     if (config.color_weight > 0 && model.intensity) {
         for (int l = 0; l < num_levels; ++l) {
-            if (levels[size_t(l)].intensity && config.iterations[size_t(l)] > 0 &&
-                l >= config.color_min_level) {
+            const int pl = photometric_level(levels, model, l);
+            if (levels[size_t(pl)].intensity && config.iterations[size_t(l)] > 0 &&
+                l <= config.color_max_level) {
                 intensity.emplace(*model.intensity);
                 break;
             }
@@ -352,20 +399,41 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
         if (max_iterations <= 0) continue;
         const size_t valid_points = count_valid(*source.vertices);
         bool level_converged = false;
+        double w = 0;  // the photometric rows' weight at this level
         for (int it = 0; it < max_iterations; ++it) {
             const Eigen::Vector3d pivot = T.translation();
             Association a = make_association(T, model, config, pivot);
-            const IntensityModel* level_intensity =
-                intensity && source.intensity && l >= config.color_min_level ? &*intensity
-                                                                             : nullptr;
-            if (level_intensity) a.color_weight = config.color_weight;
             if (l > config.noise_max_level) a.noise_weighting = 0.0f;
-            const LinearSystem6 system = reduce_rows<6>(
-                source.vertices->height,
-                [&](int row, LinearSystem6& s) {
-                    accumulate_row(a, source, model, level_intensity, row, s);
-                },
-                config.deterministic);
+            // The photometric rows come from the source level of the model image's resolution
+            // when this level is finer (see photometric_level).
+            const int pl = photometric_level(levels, model, l);
+            const SourceLevel& photo_source = levels[size_t(pl)];
+            const IntensityModel* level_intensity =
+                intensity && photo_source.intensity && l <= config.color_max_level ? &*intensity
+                                                                                   : nullptr;
+            const auto pass = [&](const SourceLevel& src, const IntensityModel* I, bool geo) {
+                const auto row_fn = [&](int row, Systems& s) {
+                    accumulate_row(a, src, model, I, geo, row, s);
+                };
+                return reduce_rows<6, decltype(row_fn), Systems>(src.vertices->height, row_fn,
+                                                                 config.deterministic);
+            };
+            Systems systems;
+            if (level_intensity && pl != l) {
+                systems = pass(source, nullptr, true);
+                systems += pass(photo_source, level_intensity, false);
+            } else {
+                systems = pass(source, level_intensity, true);
+            }
+            LinearSystem6 system = systems.geometric;
+            // The balance is set at a level's first linearisation and then held, so that the
+            // level's iterations minimise one objective (re-estimated at every step, a term
+            // that starts to win would gain weight as its own residuals fall).
+            if (it == 0) w = photometric_weight(systems, config.color_weight);
+            if (w > 0) {
+                system.JtJ += w * systems.photometric.JtJ;
+                system.Jtr += w * systems.photometric.Jtr;
+            }
             const Step<6> step = solve(system);
             ++result.iterations;
 

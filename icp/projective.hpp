@@ -39,12 +39,18 @@ struct ProjectiveIcpConfig {
     /// noise (1e-6 ran two more iterations a frame for the same ATE on all three benchmarks).
     double tolerance = 1e-5;
     bool deterministic = true;  ///< result independent of the thread count
-    /// Weight w of the photometric term in E = sum rho(r_plane) + w sum rho_c(r_photo), with
-    /// r_photo an intensity difference in [0, 1] units (0: geometry only). Used at levels where
-    /// both the source level and the model have an intensity image.
+    /// Relative weight lambda of the photometric term (0: geometry only): E = sum rho(r_plane) +
+    /// w sum rho_c(r_photo), r_photo an intensity difference in [0, 1] units, with w = lambda
+    /// sigma_g^2 / sigma_p^2 set at a level's first linearisation from each term's own mean
+    /// robust-weighted square residual, then held for the level (each term weighted by its
+    /// inverse variance; lambda 1 would trust a photometric row as much as a geometric one). Used
+    /// at levels <= color_max_level where the source and the model have intensity images.
     float color_weight = 0.0f;
     float color_huber_delta = 0.1f;  ///< intensity units: robust weight on r_photo
-    int color_min_level = 0;         ///< the photometric term runs at levels >= this (0: all)
+    /// The photometric term runs at levels <= this (0: the finest only). The finest level's
+    /// minimum is the answer; the coarse levels find the basin, and the term there only cost
+    /// time (fr1_rpy: the same ATE within 0.1 mm).
+    int color_max_level = 0;
     /// Weights each point-to-plane row by the depth sensor's axial noise at depth z (of the
     /// model point, in the model camera: the measured depth would correlate the weight with
     /// the noise), relative to 1 m: r' = r sigma(1) / sigma(z), sigma(z) = 0.0012 + 0.0019 (z -
@@ -73,12 +79,14 @@ struct ProjectiveIcpConfig {
 ///
 /// Photometric term (combined 2D/3D registration, as in Whelan et al., "Robust real-time visual
 /// odometry for dense RGB-D mapping", ICRA 2013, and ElasticFusion): with color_weight > 0 and
-/// intensity images on both sides, every geometric inlier p also gives r_photo =
+/// intensity images on both sides, every geometric inlier p of the source level whose
+/// resolution is the model intensity image's (or of level l, if coarser) also gives r_photo =
 /// I_model(project(p_m)) - I_source(p), bilinear in the model image, with Jacobian
 /// [((p_w - c) x g)^T, g^T], g = R_world_model J_project(p_m)^T grad I_model (central
-/// differences, bilinear), Huber weight (color_huber_delta) times color_weight. inliers and rmse
-/// report the geometric term alone; min_eigenvalue and condition are of the system solved
-/// (both terms: texture makes a plane seen alone well-conditioned).
+/// differences, bilinear), Huber weight (color_huber_delta). The two terms are accumulated
+/// apart and joined with the weight w above. inliers and rmse report the geometric term alone;
+/// min_eigenvalue and condition are of the system solved (both terms: texture makes a plane
+/// seen alone well-conditioned).
 ///
 /// Result: converged = the last level that ran stopped on the tolerance; inliers, inlier_ratio
 /// (over valid source vertices), rmse (plain, unweighted RMSE of r over inliers, metres),

@@ -14,17 +14,20 @@ namespace {
 struct Preset {
     std::string_view name;
     double fx, fy, cx, cy;
+    bool color_registered;  ///< colour pixel (u, v) sees what depth pixel (u, v) measures
 };
 
 // TUM values from the benchmark's "ROS default" / per-sensor calibration page; ICL-NUIM from
-// Handa et al. 2014; 7-Scenes' nominal depth intrinsics. All are 640x480.
+// Handa et al. 2014; 7-Scenes' nominal depth intrinsics. All are 640x480. TUM's depth images
+// are registered to the colour camera by the OpenNI driver, ICL-NUIM renders both from one
+// camera; 7-Scenes' colour and depth come from the Kinect's two cameras, unregistered.
 constexpr std::array<Preset, 6> kPresets{{
-    {"tum-fr1", 517.3, 516.5, 318.6, 255.3},
-    {"tum-fr2", 520.9, 521.0, 325.1, 249.7},
-    {"tum-fr3", 535.4, 539.2, 320.1, 247.6},
-    {"icl-nuim", 481.20, 480.0, 319.5, 239.5},
-    {"ros-default", 525.0, 525.0, 319.5, 239.5},
-    {"7scenes", 585.0, 585.0, 320.0, 240.0},
+    {"tum-fr1", 517.3, 516.5, 318.6, 255.3, true},
+    {"tum-fr2", 520.9, 521.0, 325.1, 249.7, true},
+    {"tum-fr3", 535.4, 539.2, 320.1, 247.6, true},
+    {"icl-nuim", 481.20, 480.0, 319.5, 239.5, true},
+    {"ros-default", 525.0, 525.0, 319.5, 239.5, true},
+    {"7scenes", 585.0, 585.0, 320.0, 240.0, false},
 }};
 
 std::string lowercase(std::string_view s) {
@@ -69,6 +72,14 @@ std::optional<Intrinsics> camera_preset(std::string_view name) {
         }
     }
     return std::nullopt;
+}
+
+bool camera_color_registered(std::string_view name) {
+    const std::string key = lowercase(trim(name));
+    for (const Preset& p : kPresets) {
+        if (p.name == key) return p.color_registered;
+    }
+    return true;
 }
 
 std::string camera_preset_names() {

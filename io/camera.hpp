@@ -45,6 +45,10 @@ struct Intrinsics {
 
 /// Named presets: tum-fr1, tum-fr2, tum-fr3, icl-nuim, ros-default, 7scenes.
 std::optional<Intrinsics> camera_preset(std::string_view name);
+/// Whether a preset's colour images are registered to its depth images (pixel for pixel): false
+/// for 7scenes, true for the others and for names that are not presets (custom intrinsics are
+/// taken to describe registered images).
+[[nodiscard]] bool camera_color_registered(std::string_view name);
 /// The preset names, comma-separated (for --help and error messages).
 std::string camera_preset_names();
 /// Preset guessed from a TUM directory name (`rgbd_dataset_freiburg1_*` → tum-fr1), if any.

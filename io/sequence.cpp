@@ -221,11 +221,13 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
         }
         intrinsics_ = *preset;
         camera_name_ = options_.camera;
+        color_registered_ = camera_color_registered(options_.camera);
     } else {
         const std::string absolute = fs::weakly_canonical(fs::absolute(directory_)).string();
         if (const auto detected = detect_camera_preset(absolute)) {
             intrinsics_ = *camera_preset(*detected);
             camera_name_ = *detected + " (detected)";
+            color_registered_ = camera_color_registered(*detected);
         } else {
             intrinsics_ = *camera_preset("tum-fr1");
             camera_name_ = "tum-fr1 (default)";

@@ -68,6 +68,8 @@ class TumSequence {
     [[nodiscard]] size_t size() const { return entries_.size(); }
     [[nodiscard]] const Intrinsics& intrinsics() const { return intrinsics_; }
     [[nodiscard]] const std::string& camera_name() const { return camera_name_; }
+    /// Colour registered to depth, by the camera (camera_color_registered; custom: true).
+    [[nodiscard]] bool color_registered() const { return color_registered_; }
     [[nodiscard]] const std::string& directory() const { return directory_; }
     [[nodiscard]] const Trajectory& groundtruth() const { return groundtruth_; }
     [[nodiscard]] const std::vector<FrameEntry>& entries() const { return entries_; }
@@ -85,6 +87,7 @@ class TumSequence {
     SequenceOptions options_;
     Intrinsics intrinsics_;
     std::string camera_name_;
+    bool color_registered_ = true;
     std::vector<FrameEntry> entries_;
     Trajectory groundtruth_;
     std::vector<std::string> warnings_;

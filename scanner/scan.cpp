@@ -192,9 +192,14 @@ double peak_rss_mb() {
     return double(u.ru_maxrss) / 1024.0;  // Linux reports KiB
 }
 
-ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
+ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& requested,
                           const ScanOptions& options, const ProgressFn& progress) {
     ensure_writable_directory(options.output_dir);
+    // The photometric term compares each depth pixel with the colour at the same pixel: where
+    // the camera's colour is not registered to its depth (7-Scenes), it would track the
+    // misregistration (RedKitchen 2.30 -> 2.90 cm), so tracking there is geometric.
+    ScanConfig config = requested;
+    if (!sequence.color_registered()) config.icp.color_weight = 0;
     const std::filesystem::path out(options.output_dir);
     const std::string checkpoint_path = (out / kCheckpointFile).string();
 

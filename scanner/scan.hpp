@@ -69,6 +69,8 @@ using ProgressFn = std::function<void(const FrameResult&, size_t done, size_t to
 /// Runs the scanner over the sequence and writes every output atomically into
 /// options.output_dir: trajectory.txt (TUM), mesh.ply, mesh.glb, report.json, and the map's
 /// native files: map.vdb (TSDF backend) or surfels.ply + surfels.glb (surfel backend).
+/// Where the sequence's colour is not registered to its depth (TumSequence::color_registered),
+/// config.icp.color_weight is taken as 0: tracking is geometric (report.json says so).
 ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& config,
                           const ScanOptions& options, const ProgressFn& progress = {});
 

@@ -71,8 +71,11 @@ std::string Scanner::reject_reason(const icp::Result& r, const Eigen::Isometry3d
                       g.min_inlier_ratio);
         return buf;
     }
-    if (r.rmse > g.max_rmse) {
-        std::snprintf(buf, sizeof buf, "rmse %.4f m > %.4f m", r.rmse, g.max_rmse);
+    const double max_rmse =
+        r.inlier_ratio >= g.wide_overlap_ratio ? g.max_rmse_wide_overlap : g.max_rmse;
+    if (r.rmse > max_rmse) {
+        std::snprintf(buf, sizeof buf, "rmse %.4f m > %.4f m at inlier ratio %.2f", r.rmse,
+                      max_rmse, r.inlier_ratio);
         return buf;
     }
     if (r.min_eigenvalue < g.min_eigenvalue) {

@@ -22,6 +22,14 @@ namespace vscan::scanner {
 struct TrackingGates {
     double min_inlier_ratio = 0.20;  ///< of valid source pixels at the finest level
     double max_rmse = 0.02;          ///< metres, point-to-plane
+    /// A wrong pose leaves large residuals over little overlap; fast motion (rolling shutter,
+    /// blur) leaves large residuals while most of the frame still meets the model. So up to
+    /// max_rmse_wide_overlap is accepted where the inlier ratio is at least wide_overlap_ratio.
+    /// Measured: the synthetic jump's wrong poses 2.0-2.3 cm at ratios 0.22-0.25; fr1_rpy's
+    /// fast rotations, tracked right, 1.5-2.1 cm at 0.41-0.56 (with the photometric term;
+    /// rejecting them at 2 cm lost 13 of 100 frames).
+    double max_rmse_wide_overlap = 0.04;
+    double wide_overlap_ratio = 0.35;
     double min_eigenvalue = 1e-6;    ///< of JᵀJ / inliers: below it the geometry is degenerate
     double max_translation = 0.15;   ///< metres between consecutive frames
     double max_rotation_deg = 15.0;  ///< degrees between consecutive frames
@@ -116,7 +124,8 @@ class Scanner {
     raycast::Prediction prediction_;  ///< the model the next frame is tracked against
     bool has_prediction_ = false;
     Eigen::Isometry3d T_last_ = Eigen::Isometry3d::Identity();  ///< last tracked pose
-    double t_last_ = 0;             ///< timestamp of the last tracked frame
+    double t_last_ = 0;  ///< timestamp of the last tracked frame
+    double last_rmse_ = 1.0;
     Image<float> model_intensity_;  ///< the prediction's luma, for the photometric term
     Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();  ///< T_prev⁻¹ T_last
     int frames_seen_ = 0;

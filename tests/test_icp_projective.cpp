@@ -524,6 +524,46 @@ TEST(IcpProjective, PhotometricTermRecoversMotionAlongATexturedPlane) {
     EXPECT_LT(combined.rmse, 2e-4);
 }
 
+// The photometric weight balances the two terms by their own residual variances, so the answer
+// does not depend on the units of intensity: here the source's intensities are rendered 1 cm
+// to the side of its geometry, the two terms disagree, and the answer is a compromise that
+// color_weight (lambda) moves, but that scaling every intensity by 0.5 leaves where it was.
+TEST(IcpProjective, PhotometricWeightBalancesTheTermsWhateverTheIntensityUnits) {
+    Problem p = make_problem(corner_scene(), pose_a(), pose_b(), 0.002);
+    Eigen::Isometry3d shifted = p.T_source;
+    shifted.translation() += Eigen::Vector3d(0.01, 0.0, 0.0);
+    for (size_t l = 0; l < p.source.size(); ++l)
+        p.source[l].intensity = render(corner_scene(), p.K.level(int(l)), shifted).intensity;
+    Problem half = p;
+    for (float& i : half.model_intensity.data) i *= 0.5f;
+    for (Maps& m : half.source)
+        for (float& i : m.intensity.data) i *= 0.5f;
+
+    const auto align = [](const Problem& q, float lambda) {
+        ProjectiveIcpConfig config;
+        config.color_weight = lambda;
+        config.iterations = {40, 5, 4};  // to convergence: the comparison is of minima
+        config.tolerance = 1e-8;
+        return align_projective(q.levels(true), q.model(true), q.T_model, config).transform;
+    };
+    const Eigen::Isometry3d geometric = align(p, 0.0f);
+    const Eigen::Isometry3d a = align(p, 5.0f), b = align(half, 5.0f);
+    const Eigen::Isometry3d strong = align(p, 500.0f);
+    std::cout << "geometry " << translation_error(geometric, p.T_source) * 1e3
+              << " mm from the truth; lambda 5: " << translation_error(a, p.T_source) * 1e3
+              << " mm (intensities x0.5: " << translation_error(a, b) * 1e3
+              << " mm away); lambda 500: " << translation_error(strong, p.T_source) * 1e3
+              << " mm\n";
+    EXPECT_LT(translation_error(geometric, p.T_source), 1e-3);
+    EXPECT_GT(translation_error(a, geometric), 5e-4);  // the photometric term counts
+    // ... and its units do not (float rounding: 0.03 mm; a fixed weight, quartered by the
+    // halving, would move the compromise by millimetres).
+    EXPECT_LT(translation_error(a, b), 1e-4);
+    EXPECT_LT(rotation_error_deg(a, b), 5e-3);
+    // A larger lambda moves the answer further towards what the intensities say.
+    EXPECT_GT(translation_error(strong, geometric), translation_error(a, geometric));
+}
+
 // Intensity images of the wrong size are refused.
 TEST(IcpProjective, PhotometricInputsMustMatchTheirMaps) {
     const Problem p = make_problem(corner_scene(), pose_a(), pose_b(), 0, 1);

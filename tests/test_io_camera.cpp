@@ -41,6 +41,11 @@ TEST(Camera, Presets) {
     expect_preset("7scenes", 585, 585, 320, 240);
     EXPECT_FALSE(camera_preset("tum-fr4"));
     EXPECT_FALSE(camera_preset(""));
+    for (const char* n : {"tum-fr1", "tum-fr2", "tum-fr3", "icl-nuim", "ros-default"})
+        EXPECT_TRUE(camera_color_registered(n)) << n;
+    EXPECT_FALSE(camera_color_registered("7scenes"));
+    EXPECT_FALSE(camera_color_registered(" 7Scenes "));
+    EXPECT_TRUE(camera_color_registered("custom"));
 }
 
 TEST(Camera, PresetNamesListsAll) {

@@ -210,6 +210,17 @@ TEST(TumSequence, CameraSelection) {
     const TumSequence fr3(named.string());
     EXPECT_EQ(fr3.camera_name(), "tum-fr3 (detected)");
     EXPECT_DOUBLE_EQ(fr3.intrinsics().fx, 535.4);
+    EXPECT_TRUE(fr3.color_registered());
+
+    // 7-Scenes' colour is not registered to its depth, by name or by detection.
+    options.camera = "7scenes";
+    EXPECT_FALSE(TumSequence(dir.path.string(), options).color_registered());
+    const fs::path seven = dir.path / "sevenscenes_chess";
+    write_sequence(seven.string(), 1);
+    EXPECT_FALSE(TumSequence(seven.string()).color_registered());
+    options.camera.clear();
+    options.intrinsics = parse_intrinsics("585,585,320,240");
+    EXPECT_TRUE(TumSequence(seven.string(), options).color_registered());  // custom: as given
 }
 
 TEST(TumSequence, WrongImageSizeNamesFileAndSizes) {

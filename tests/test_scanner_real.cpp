@@ -49,11 +49,10 @@ TEST(RealSequences, TumFr1RpyPart1) {
         GTEST_SKIP() << "../shared/data/tum_fr1_rpy_part1 not present";
     SequenceOptions so;
     so.camera = "tum-fr1";
-    // Target 3 cm (Open3D loses track: 0.39 m). Geometry alone gives 8.7 cm here (fast
-    // rotation; 5.7 cm with the default noise weighting); the photometric term at weight 0.06
-    // brings it to 2.8 cm, without the noise weighting (with it: 8 cm; docs/BENCHMARKS.md).
+    // Target 3 cm (Open3D loses track: 0.39 m). Geometry alone gives 5.7 cm here (fast
+    // rotation: rolling shutter and blur); the photometric term at relative weight 60 brings it
+    // to 2.2 cm (docs/BENCHMARKS.md).
     scanner::ScanConfig config;
-    config.icp.color_weight = 0.06f;
-    config.icp.noise_weighting = 0.0f;
+    config.icp.color_weight = 60.0f;
     EXPECT_LE(scan_ate("tum_fr1_rpy_part1", so, config), 0.03);
 }

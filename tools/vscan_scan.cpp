@@ -210,8 +210,10 @@ Command add_scan_command(CLI::App& app) {
                   "Marching cubes skips surface observed fewer times")
         ->capture_default_str();
     c->add_option("--color-weight", a->config.icp.color_weight,
-                  "Weight of the photometric term in tracking (0: geometry only; TUM fast "
-                  "motion: 0.06 with --noise-weighting 0)")
+                  "Relative weight of the photometric term in tracking, balanced per frame by "
+                  "each term's residual variance (0: geometry only; 60 for fast hand-held "
+                  "motion, e.g. TUM fr1; ignored where colour is not registered to depth, as "
+                  "with --camera 7scenes)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     c->add_option("--noise-weighting", a->config.icp.noise_weighting,
