@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -157,6 +158,8 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     j["stages"] = stages;
     j["peak_rss_mb"] = s.peak_rss_mb;
     j["voxel_size"] = config.volume.voxel_size;
+    j["color_weight"] = config.icp.color_weight;  // as used: 0 where colour is unregistered
+    j["noise_weighting"] = config.icp.noise_weighting;
     j["truncation"] = config.volume.truncation;
     j["map"] = {{"backend", s.map_backend}, {"memory_mb", s.map_mb}};
     if (options.max_map_mb > 0) j["map"]["limit_mb"] = options.max_map_mb;
@@ -199,7 +202,8 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
     // the camera's colour is not registered to its depth (7-Scenes), it would track the
     // misregistration (RedKitchen 2.30 -> 2.90 cm), so tracking there is geometric.
     ScanConfig config = requested;
-    if (!sequence.color_registered()) config.icp.color_weight = 0;
+    const bool photometric_off = !sequence.color_registered() && config.icp.color_weight > 0;
+    if (photometric_off) config.icp.color_weight = 0;
     const std::filesystem::path out(options.output_dir);
     const std::string checkpoint_path = (out / kCheckpointFile).string();
 
@@ -209,6 +213,13 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
         s.warnings.push_back(message);
         if (options.on_warning) options.on_warning(message);
     };
+    if (photometric_off) {
+        char weight[32];
+        std::snprintf(weight, sizeof weight, "%g", double(requested.icp.color_weight));
+        warn("camera " + sequence.camera_name() +
+             ": colour is not registered to depth; tracking is geometric (--color-weight " +
+             weight + " ignored)");
+    }
     Scanner scanner(sequence.intrinsics(), config);
     std::array<size_t, kStageCount> stage_count{};
     // One frame done: counts, stage sums (means at the end) and the per-frame record.

@@ -78,3 +78,37 @@ TEST(SynthScan, TracksFusesAndMeetsTheAccuracyBounds) {
             EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << e.path();
     }
 }
+
+// Where the camera's colour is not registered to its depth (the 7scenes preset), the
+// photometric term is off whatever the config asks, with a warning, and report.json records
+// the weight used.
+TEST(SynthScan, UnregisteredColourTurnsThePhotometricTermOff) {
+    datasets::SynthConfig synth;
+    synth.frames = 60;
+    synth.seed = 1;
+    const fs::path seq = test_util::cached_synthetic_sequence("synth_60", synth);
+    scanner::ScanConfig config;
+    config.icp.color_weight = 60.0f;
+    const auto run = [&](const std::string& camera, const std::string& name) {
+        SequenceOptions so;
+        so.camera = camera;
+        so.max_frames = 3;
+        scanner::ScanOptions opt;
+        opt.output_dir = (fs::path(VSCAN_BINARY_DIR) / "test_out" / name).string();
+        opt.write_map = false;
+        opt.write_mesh = false;
+        const auto s = scanner::scan_sequence(TumSequence(seq.string(), so), config, opt);
+        std::ifstream in(fs::path(opt.output_dir) / "report.json");
+        const nlohmann::json report = nlohmann::json::parse(in);
+        return std::make_pair(s, report);
+    };
+    const auto [seven, seven_report] = run("7scenes", "synth_3_7scenes");
+    EXPECT_EQ(seven_report["color_weight"].get<double>(), 0.0);
+    ASSERT_FALSE(seven.warnings.empty());
+    EXPECT_NE(seven.warnings.front().find("not registered"), std::string::npos)
+        << seven.warnings.front();
+    const auto [tum, tum_report] = run("tum-fr1", "synth_3_tumfr1");
+    EXPECT_EQ(tum_report["color_weight"].get<double>(), 60.0);
+    for (const std::string& w : tum.warnings)
+        EXPECT_EQ(w.find("not registered"), std::string::npos) << w;
+}
