@@ -39,7 +39,6 @@ struct Association {
     float max_distance_sq = 0;
     float min_normal_cos = 0;
     float huber_delta = 0;
-    bool photometric = false;  ///< photometric rows into their own system
     float color_huber_delta = 0;
     float noise_weighting = 0;        ///< exponent of sigma(1) / sigma(z) on the residual
     float model_z[4] = {0, 0, 0, 0};  ///< third row of T_model_world: z of a model point
@@ -210,8 +209,8 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
 /// Photometric rows for the geometric inliers of a block (see align_projective): r = I_model(x)
 /// - I_source(p) at the continuous model pixel x of p, Jacobian [((p_w - c) x g)^T, g^T] with
 /// g = R_world_model J_project(p_m)^T grad I_model(x). Rows sqrt(w) [J r] into X (w the Huber
-/// weight alone: the balance against the geometric term is set per linearisation, see
-/// Systems), zeros where there is no row; returns the number of rows.
+/// weight alone: the balance against the geometric term is set per level, see
+/// photometric_weight), zeros where there is no row; returns the number of rows.
 int photometric_block(const Association& a, int m, const float* source_intensity,
                       const IntensityModel& model, const Block& b, Accumulator::Buffer& X) {
     const Eigen::Vector3f pivot = a.pivot;
@@ -399,18 +398,18 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
         if (max_iterations <= 0) continue;
         const size_t valid_points = count_valid(*source.vertices);
         bool level_converged = false;
+        // The photometric rows come from the source level of the model image's resolution
+        // when this level is finer (see photometric_level).
+        const int pl = photometric_level(levels, model, l);
+        const SourceLevel& photo_source = levels[size_t(pl)];
+        const IntensityModel* level_intensity =
+            intensity && photo_source.intensity && l <= config.color_max_level ? &*intensity
+                                                                               : nullptr;
         double w = 0;  // the photometric rows' weight at this level
         for (int it = 0; it < max_iterations; ++it) {
             const Eigen::Vector3d pivot = T.translation();
             Association a = make_association(T, model, config, pivot);
             if (l > config.noise_max_level) a.noise_weighting = 0.0f;
-            // The photometric rows come from the source level of the model image's resolution
-            // when this level is finer (see photometric_level).
-            const int pl = photometric_level(levels, model, l);
-            const SourceLevel& photo_source = levels[size_t(pl)];
-            const IntensityModel* level_intensity =
-                intensity && photo_source.intensity && l <= config.color_max_level ? &*intensity
-                                                                                   : nullptr;
             const auto pass = [&](const SourceLevel& src, const IntensityModel* I, bool geo) {
                 const auto row_fn = [&](int row, Systems& s) {
                     accumulate_row(a, src, model, I, geo, row, s);

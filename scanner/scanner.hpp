@@ -124,8 +124,7 @@ class Scanner {
     raycast::Prediction prediction_;  ///< the model the next frame is tracked against
     bool has_prediction_ = false;
     Eigen::Isometry3d T_last_ = Eigen::Isometry3d::Identity();  ///< last tracked pose
-    double t_last_ = 0;  ///< timestamp of the last tracked frame
-    double last_rmse_ = 1.0;
+    double t_last_ = 0;             ///< timestamp of the last tracked frame
     Image<float> model_intensity_;  ///< the prediction's luma, for the photometric term
     Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();  ///< T_prev⁻¹ T_last
     int frames_seen_ = 0;
