@@ -46,20 +46,21 @@ struct RaycastConfig {
 };
 
 /// Casts one ray per pixel (parallel over 16x16 pixel blocks) to the first + to - zero crossing
-/// of the TSDF. Each ray starts from a range estimate: the previous prediction's depth at that
-/// pixel when given (searched forwards or backwards from there; the whole range when the surface
-/// is not near it), else the projected bounds of the allocated leaves. Empty tree nodes are
-/// jumped over, leaves are crossed in steps of the distance value, and the crossing is refined
-/// by interpolation of trilinear samples. Normals from central differences of the TSDF, facing
-/// the camera; colour trilinear. A ray that meets a surface's back (- to +) has no hit.
-/// The volume must not be integrated into meanwhile.
+/// of the TSDF. Each ray starts from a range estimate: when a previous prediction is given, the
+/// depth of its nearest vertex that projects into the pixel from the new pose, or that pixel's
+/// previous depth where none does (searched forwards or backwards from there; the whole range
+/// when the surface is not near it), else the projected bounds of the allocated leaves. Empty tree
+/// nodes are jumped over, leaves are crossed in steps of the distance value, and the crossing is
+/// refined by interpolation of trilinear samples. Normals from central differences of the TSDF,
+/// facing the camera; colour trilinear. A ray that meets a surface's back (- to +) has no hit. The
+/// volume must not be integrated into meanwhile.
 Prediction raycast(const tsdf::Volume& volume, const Intrinsics& K,
                    const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config = {},
                    const Prediction* previous = nullptr);
 
 /// raycast() into an existing prediction, reusing its images (fresh multi-MB images cost
-/// milliseconds in page faults). `out` may be `*previous`: each pixel reads its own previous
-/// depth before overwriting it, so one Prediction can be raycast in place frame after frame.
+/// milliseconds in page faults). `out` may be `*previous`: the range estimate is taken from it
+/// before any pixel is overwritten, so one Prediction can be raycast in place frame after frame.
 void raycast_into(const tsdf::Volume& volume, const Intrinsics& K,
                   const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config,
                   const Prediction* previous, Prediction& out);

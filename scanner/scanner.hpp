@@ -21,13 +21,14 @@ namespace vscan::scanner {
 
 struct TrackingGates {
     double min_inlier_ratio = 0.20;  ///< of valid source pixels at the finest level
-    double max_rmse = 0.02;          ///< metres, point-to-plane
+    double max_rmse = 0.015;         ///< metres, point-to-plane
     /// A wrong pose leaves large residuals over little overlap; fast motion (rolling shutter,
     /// blur) leaves large residuals while most of the frame still meets the model. So up to
     /// max_rmse_wide_overlap is accepted where the inlier ratio is at least wide_overlap_ratio.
-    /// Measured: the synthetic jump's wrong poses 2.0-2.3 cm at ratios 0.22-0.25; fr1_rpy's
+    /// Measured: the synthetic jump's wrong poses 1.9-2.3 cm at ratios 0.22-0.25; fr1_rpy's
     /// fast rotations, tracked right, 1.5-2.1 cm at 0.41-0.56 (with the photometric term;
-    /// rejecting them at 2 cm lost 13 of 100 frames).
+    /// rejecting them at 2 cm lost 13 of 100 frames). The lowest ratio of a right pose on the
+    /// three benchmarks: 0.39 (synthetic, 0.5 cm).
     double max_rmse_wide_overlap = 0.04;
     double wide_overlap_ratio = 0.35;
     double min_eigenvalue = 1e-6;    ///< of JᵀJ / inliers: below it the geometry is degenerate
