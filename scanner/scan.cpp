@@ -213,7 +213,8 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
         s.warnings.push_back(message);
         if (options.on_warning) options.on_warning(message);
     };
-    if (photometric_off) {
+    // Said only when the weight was asked for: by default the term is simply off there.
+    if (photometric_off && requested.icp.color_weight != ScanConfig{}.icp.color_weight) {
         char weight[32];
         std::snprintf(weight, sizeof weight, "%g", double(requested.icp.color_weight));
         warn("camera " + sequence.camera_name() +

@@ -56,10 +56,17 @@ struct ScanConfig {
     tsdf::VolumeConfig volume;
     SurfelConfig surfels;  ///< the surfel backend
     PreprocessConfig preprocess;
-    /// Noise weighting at the finest level on by default: ATE RedKitchen 2.88 -> 2.30 cm,
-    /// fr1_rpy 8.68 -> 5.70 cm, synthetic 150 frames 0.9 -> 0.6 mm, but synthetic 300 frames
-    /// 1.2 -> 3.4 mm (a 0.3 % scale shrink, not understood yet; docs/BENCHMARKS.md).
-    icp::ProjectiveIcpConfig icp{.noise_weighting = 1.0f};
+    /// Tracking runs at the prediction's resolution (level 1, 320x240) and coarser: the
+    /// full-resolution level would match four source points to each model pixel, at four
+    /// times the cost. Measured against {10, 5, 4} (geometric): RedKitchen 2.30 -> 2.15 cm at
+    /// 21 -> 28 fps, fr1_rpy 5.70 -> 5.69 cm, synthetic 3.4 -> 3.5 mm. The photometric term on
+    /// by default (lambda 15, wherever colour is registered to depth): fr1_rpy 5.69 -> 2.11 cm,
+    /// synthetic 3.5 -> 3.3 mm. Noise weighting at that finest level (docs/BENCHMARKS.md).
+    icp::ProjectiveIcpConfig icp{.iterations = {0, 10, 4},
+                                 .color_weight = 15.0f,
+                                 .color_max_level = 1,
+                                 .noise_weighting = 1.0f,
+                                 .noise_max_level = 1};
     /// Level 1 by default: a quarter of the rays, the same ATE (synthetic 0.9 mm, RedKitchen
     /// 2.88 vs 2.83 cm, fr1_rpy 8.7 vs 11.4 cm) at a third of the raycast time.
     raycast::RaycastConfig raycast{.level = 1};

@@ -37,11 +37,11 @@ TEST(RealSequences, RedKitchenFrames0To299) {
     so.camera = "7scenes";
     so.depth_scale = 1000;
     so.max_frames = 300;
-    // Target 2.0 cm (Open3D 0.16's CPU pipeline: 2.5 cm); measured 2.30 cm with the default
-    // noise weighting (2.88 cm without; geometry only: 7-Scenes colour is not registered to its
-    // depth, and the photometric term makes it worse). The bound guards against regressions
-    // until the target is met.
-    EXPECT_LE(scan_ate("sevenscenes_redkitchen", so), 0.026);
+    // Target 2.0 cm (Open3D 0.16's CPU pipeline: 2.5 cm); measured 2.15 cm with the defaults
+    // (tracking at the prediction's resolution, noise weighting; geometry only: 7-Scenes colour
+    // is not registered to its depth). The bound guards against regressions until the target
+    // is met.
+    EXPECT_LE(scan_ate("sevenscenes_redkitchen", so), 0.023);
 }
 
 TEST(RealSequences, TumFr1RpyPart1) {
@@ -49,10 +49,8 @@ TEST(RealSequences, TumFr1RpyPart1) {
         GTEST_SKIP() << "../shared/data/tum_fr1_rpy_part1 not present";
     SequenceOptions so;
     so.camera = "tum-fr1";
-    // Target 3 cm (Open3D loses track: 0.39 m). Geometry alone gives 5.7 cm here (fast
-    // rotation: rolling shutter and blur); the photometric term at relative weight 60 brings it
-    // to 2.2 cm (docs/BENCHMARKS.md).
-    scanner::ScanConfig config;
-    config.icp.color_weight = 60.0f;
-    EXPECT_LE(scan_ate("tum_fr1_rpy_part1", so, config), 0.03);
+    // Target 3 cm (Open3D loses track: 0.39 m), with the defaults. Geometry alone gives 5.7 cm
+    // here (fast rotation: rolling shutter and blur); the default photometric term (relative
+    // weight 15) brings it to 2.1 cm (docs/BENCHMARKS.md).
+    EXPECT_LE(scan_ate("tum_fr1_rpy_part1", so), 0.03);
 }

@@ -80,7 +80,8 @@ TEST(SynthScan, TracksFusesAndMeetsTheAccuracyBounds) {
 }
 
 // Where the camera's colour is not registered to its depth (the 7scenes preset), the
-// photometric term is off whatever the config asks, with a warning, and report.json records
+// photometric term is off whatever the config asks (with a warning when a weight other than
+// the default was asked for), and report.json records
 // the weight used.
 TEST(SynthScan, UnregisteredColourTurnsThePhotometricTermOff) {
     datasets::SynthConfig synth;
@@ -111,4 +112,12 @@ TEST(SynthScan, UnregisteredColourTurnsThePhotometricTermOff) {
     EXPECT_EQ(tum_report["color_weight"].get<double>(), 60.0);
     for (const std::string& w : tum.warnings)
         EXPECT_EQ(w.find("not registered"), std::string::npos) << w;
+    // The default weight: on where the colour is registered, off without a word where not.
+    config = scanner::ScanConfig{};
+    ASSERT_GT(config.icp.color_weight, 0.0f);
+    const auto [seven_default, seven_default_report] = run("7scenes", "synth_3_7scenes_default");
+    EXPECT_EQ(seven_default_report["color_weight"].get<double>(), 0.0);
+    EXPECT_TRUE(seven_default.warnings.empty());
+    const auto [tum_default, tum_default_report] = run("tum-fr1", "synth_3_tumfr1_default");
+    EXPECT_EQ(tum_default_report["color_weight"].get<double>(), double(config.icp.color_weight));
 }

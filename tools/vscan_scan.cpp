@@ -211,9 +211,8 @@ Command add_scan_command(CLI::App& app) {
         ->capture_default_str();
     c->add_option("--color-weight", a->config.icp.color_weight,
                   "Relative weight of the photometric term in tracking, balanced per frame by "
-                  "each term's residual variance (0: geometry only; 60 for fast hand-held "
-                  "motion, e.g. TUM fr1; ignored where colour is not registered to depth, as "
-                  "with --camera 7scenes)")
+                  "each term's residual variance (0: geometry only; off where colour is not "
+                  "registered to depth, as with --camera 7scenes)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     c->add_option("--noise-weighting", a->config.icp.noise_weighting,
