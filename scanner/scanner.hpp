@@ -62,7 +62,9 @@ struct ScanConfig {
     /// 21 -> 28 fps, fr1_rpy 5.70 -> 5.69 cm, synthetic 3.4 -> 3.5 mm. The photometric term on
     /// by default (lambda 15, wherever colour is registered to depth): fr1_rpy 5.69 -> 2.11 cm,
     /// synthetic 3.5 -> 3.3 mm. Noise weighting at that finest level (docs/BENCHMARKS.md).
-    icp::ProjectiveIcpConfig icp{.iterations = {0, 10, 4},
+    /// 6 iterations there instead of 10 (the photometric term converges more slowly): 3 ms a
+    /// frame less, fr1_rpy 2.14 cm, synthetic 3.5 mm, RedKitchen unchanged.
+    icp::ProjectiveIcpConfig icp{.iterations = {0, 6, 4},
                                  .color_weight = 15.0f,
                                  .color_max_level = 1,
                                  .noise_weighting = 1.0f,

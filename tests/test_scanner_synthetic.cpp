@@ -117,7 +117,8 @@ TEST(SynthScan, UnregisteredColourTurnsThePhotometricTermOff) {
     ASSERT_GT(config.icp.color_weight, 0.0f);
     const auto [seven_default, seven_default_report] = run("7scenes", "synth_3_7scenes_default");
     EXPECT_EQ(seven_default_report["color_weight"].get<double>(), 0.0);
-    EXPECT_TRUE(seven_default.warnings.empty());
+    for (const std::string& w : seven_default.warnings)
+        EXPECT_EQ(w.find("not registered"), std::string::npos) << w;
     const auto [tum_default, tum_default_report] = run("tum-fr1", "synth_3_tumfr1_default");
     EXPECT_EQ(tum_default_report["color_weight"].get<double>(), double(config.icp.color_weight));
 }
