@@ -221,7 +221,8 @@ Command add_scan_command(CLI::App& app) {
         ->capture_default_str()
         ->check(CLI::Range(0.0, 2.0));
     c->add_option("--prediction-level", a->config.raycast.level,
-                  "Raycast the model at this pyramid level (0 full resolution, 1 half)")
+                  "Raycast the model at this pyramid level (0 full resolution, 1 half); "
+                  "tracking runs at level 1 and coarser whatever the level")
         ->capture_default_str()
         ->check(CLI::Range(0, 2));
     c->add_flag("--no-recovery", a->no_recovery,
