@@ -275,7 +275,7 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
     // point per pixel), and where none lands, the previous depth of the same pixel. Warped, the
     // estimate follows depth edges and fast rotations: on fr1_rpy, 18 % of the rays missed the
     // surface near the same pixel's previous depth and marched their whole range again (half of
-    // all march steps); warped, 4 % do (raycast 30 -> 21 ms a frame).
+    // all march steps); warped, 4 % do (raycast 25.8 -> 19.5 ms a frame).
     std::vector<float> range;
     if (use_previous) {
         range.assign(size_t(K.width) * size_t(K.height), std::numeric_limits<float>::infinity());

@@ -81,8 +81,7 @@ TEST(SynthScan, TracksFusesAndMeetsTheAccuracyBounds) {
 
 // Where the camera's colour is not registered to its depth (the 7scenes preset), the
 // photometric term is off whatever the config asks (with a warning when a weight other than
-// the default was asked for), and report.json records
-// the weight used.
+// the default was asked for), and report.json records the weight used.
 TEST(SynthScan, UnregisteredColourTurnsThePhotometricTermOff) {
     datasets::SynthConfig synth;
     synth.frames = 60;
