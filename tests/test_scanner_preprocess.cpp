@@ -256,7 +256,7 @@ TEST(ScannerPreprocess, Timing) {
         return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
             .count();
     };
-    for (const int radius : {3, 0}) {
+    for (const int radius : {PreprocessConfig{}.bilateral_radius, 0}) {
         PreprocessConfig config;
         config.bilateral_radius = radius;
         double kept = 1e30, fresh = 1e30;
