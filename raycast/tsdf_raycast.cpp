@@ -276,19 +276,18 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
     // estimate follows depth edges and fast rotations: on fr1_rpy, 18 % of the rays missed the
     // surface near the same pixel's previous depth and marched their whole range again (half of
     // all march steps); warped, 4 % do (raycast 25.8 -> 19.5 ms a frame).
-    std::vector<float> range;
+    std::vector<float> range;  // 0.3 MB at level 1: its page faults cost ~0.1 ms a frame
     if (use_previous) {
         range.assign(size_t(K.width) * size_t(K.height), std::numeric_limits<float>::infinity());
         const Eigen::Isometry3f T_cw = T_world_camera.cast<float>().inverse();
-        const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
         const float* d_prev = previous->depth.data.data();
         const Eigen::Vector3f* p_prev = previous->vertices.data.data();
         for (size_t i = 0; i < range.size(); ++i) {
             if (!(d_prev[i] > 0)) continue;
             const Eigen::Vector3f p = T_cw * p_prev[i];
-            if (!(p.z() > 0)) continue;
-            const int u = int(std::lround(fx * p.x() / p.z() + cx));
-            const int v = int(std::lround(fy * p.y() / p.z() + cy));
+            float x = 0, y = 0;
+            if (!K.project(p, x, y)) continue;
+            const int u = int(std::lround(x)), v = int(std::lround(y));
             if (u < 0 || v < 0 || u >= K.width || v >= K.height) continue;
             float& r = range[size_t(v) * size_t(K.width) + size_t(u)];
             r = std::min(r, p.z());
