@@ -16,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "io/image_io.hpp"
+#include "synth_cache.hpp"
 
 namespace fs = std::filesystem;
 
@@ -201,4 +202,69 @@ TEST_F(CliEval, PlotOptionsNeedTheirInputs) {
         run_vscan(eval_args(path("gt.txt")) + " --report '" + path("r.json") + "'");
     EXPECT_NE(no_plots.code, 0);
     EXPECT_NE(no_plots.output.find("--plots"), std::string::npos) << no_plots.output;
+}
+
+// --sequence scores an estimate without ground truth: the synthetic sequence's own poses
+// leave only the sensor noise, and a trajectory 3 cm off along x for its second half does worse
+// at the gaps that straddle the jump; with --gt both are scored.
+TEST_F(CliEval, DepthConsistencyOfASequence) {
+    vscan::datasets::SynthConfig synth;
+    synth.frames = 60;
+    synth.seed = 1;
+    const fs::path seq = vscan::test_util::cached_synthetic_sequence("synth_60", synth);
+    const std::string gt = (seq / "groundtruth.txt").string();
+    const std::string est = path("jump.txt");
+    {
+        std::ifstream in(gt);
+        std::ofstream out(est);
+        out.precision(17);
+        std::string line;
+        int index = 0;
+        while (std::getline(in, line)) {
+            if (line.empty() || line[0] == '#') continue;
+            std::istringstream fields(line);
+            double v[8];
+            for (double& x : v) fields >> x;
+            if (index++ >= 30) v[1] += 0.03;
+            for (double x : v) out << x << " ";
+            out << "\n";
+        }
+    }
+    const std::string args = "eval --sequence '" + seq.string() + "' --gaps 10 --stride 10";
+    const Result r = run_vscan(args + " --est '" + est + "' --gt '" + gt + "' --json");
+    ASSERT_EQ(r.code, 0) << r.output;
+    const auto j = nlohmann::json::parse(r.output);
+    // Pairs (0,10) .. (40,50): only (20,30) straddles the jump.
+    EXPECT_EQ(j["consistency"]["ground truth"]["pairs"].get<int>(), 5);
+    const double gt_median = j["consistency"]["ground truth"]["median"].get<double>();
+    const double est_median = j["consistency"]["estimate"]["median"].get<double>();
+    EXPECT_LT(gt_median, 0.010);
+    EXPECT_GT(est_median, gt_median);
+    const auto& per_pair = j["consistency"]["estimate"]["per_pair"];
+    ASSERT_EQ(per_pair.size(), 5u);
+    for (const auto& p : per_pair) {
+        if (p["i"].get<int>() == 20) {
+            EXPECT_GT(p["median"].get<double>(), 0.015) << p.dump();
+        } else {
+            EXPECT_LT(p["median"].get<double>(), 0.011) << p.dump();
+        }
+    }
+    EXPECT_TRUE(j.contains("ate"));
+
+    const Result alone = run_vscan(args + " --est '" + gt + "'");
+    ASSERT_EQ(alone.code, 0) << alone.output;
+    EXPECT_NE(alone.output.find("depth consistency"), std::string::npos) << alone.output;
+    EXPECT_NE(alone.output.find("worst pair"), std::string::npos) << alone.output;
+    EXPECT_EQ(alone.output.find("ATE"), std::string::npos) << alone.output;
+
+    const Result no_est = run_vscan("eval --sequence '" + seq.string() + "'");
+    EXPECT_NE(no_est.code, 0);
+    EXPECT_NE(no_est.output.find("--sequence needs --est"), std::string::npos) << no_est.output;
+
+    // An estimate whose stamps are all far from the sequence's.
+    std::ofstream(path("elsewhere.txt")) << "5 0 0 0 0 0 0 1\n6 0 0 0 0 0 0 1\n";
+    const Result elsewhere = run_vscan(args + " --est '" + path("elsewhere.txt") + "'");
+    EXPECT_NE(elsewhere.code, 0);
+    EXPECT_NE(elsewhere.output.find("has no pose at a depth stamp"), std::string::npos)
+        << elsewhere.output;
 }

@@ -4,10 +4,13 @@
 
 #include <nlohmann/json.hpp>
 
+#include "datasets/consistency.hpp"
 #include "datasets/evaluate.hpp"
 #include "datasets/plots.hpp"
+#include "io/camera.hpp"
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
+#include "io/sequence.hpp"
 #include "io/trajectory.hpp"
 #include "tools/commands.hpp"
 
@@ -21,6 +24,10 @@ struct EvalArgs {
     std::string delta_unit = "s";
     bool json = false, scale_align = false;
     size_t samples = 200000;
+    // Depth consistency (--sequence)
+    std::string sequence, intrinsics, camera;
+    double depth_scale = 5000.0;
+    eval::ConsistencyConfig consistency;
 };
 
 nlohmann::json stats_json(const eval::ErrorStats& s) {
@@ -31,6 +38,78 @@ nlohmann::json stats_json(const eval::ErrorStats& s) {
 void print_stats(const char* label, const char* unit, const eval::ErrorStats& s) {
     std::printf("%-28s rmse %.4f %s  mean %.4f  median %.4f  std %.4f  max %.4f  (n=%zu)\n", label,
                 s.rmse, unit, s.mean, s.median, s.std, s.max, s.count);
+}
+
+/// Depth consistency of each trajectory over the sequence's frames that the first one spans.
+nlohmann::json run_consistency(
+    const EvalArgs& a, const std::vector<std::pair<std::string, const Trajectory*>>& trajs) {
+    SequenceOptions so;
+    so.depth_scale = a.depth_scale;
+    so.camera = a.camera;
+    if (!a.intrinsics.empty()) so.intrinsics = parse_intrinsics(a.intrinsics);
+    const TumSequence sequence(a.sequence, so);
+    std::vector<double> stamps;
+    for (const auto& e : sequence.entries()) stamps.push_back(e.depth_timestamp);
+    // The frames from the first to the last that the first trajectory (the estimate) has a pose
+    // for: a scan of part of a sequence is scored on that part.
+    const auto first_poses = eval::poses_at(stamps, *trajs.front().second, a.max_diff);
+    size_t lo = 0, hi = first_poses.size();
+    while (lo < hi && !first_poses[lo]) ++lo;
+    while (hi > lo && !first_poses[hi - 1]) --hi;
+    if (lo == hi) {
+        throw std::invalid_argument("'" + trajs.front().first +
+                                    "' has no pose at a depth stamp of '" + a.sequence +
+                                    "' (within --max-diff " + std::to_string(a.max_diff) + " s)");
+    }
+    const auto depth = [&](size_t k) { return sequence.load(lo + k).depth; };
+    nlohmann::json out = nlohmann::json::object();
+    if (!a.json) {
+        std::printf("%-28s %s, frames %zu-%zu, gaps", "depth consistency", a.sequence.c_str(), lo,
+                    hi - 1);
+        for (int g : a.consistency.gaps) std::printf(" %d", g);
+        std::printf(" frames, every %d\n", a.consistency.stride);
+    }
+    for (const auto& [name, traj] : trajs) {
+        auto poses = eval::poses_at(stamps, *traj, a.max_diff);
+        poses = {poses.begin() + std::ptrdiff_t(lo), poses.begin() + std::ptrdiff_t(hi)};
+        const auto r = eval::depth_consistency(depth, poses, sequence.intrinsics(), a.consistency);
+        nlohmann::json gaps = nlohmann::json::array();
+        for (const auto& g : r.gaps) {
+            gaps.push_back({{"gap", g.gap},
+                            {"pairs", g.pairs},
+                            {"median", g.mean_median},
+                            {"within_1cm", g.mean_within_1cm}});
+        }
+        nlohmann::json pairs = nlohmann::json::array();
+        const eval::ConsistencyPair* worst = nullptr;
+        for (const auto& p : r.pairs) {
+            pairs.push_back({{"i", lo + p.i},
+                             {"j", lo + p.j},
+                             {"compared", p.compared},
+                             {"median", p.median},
+                             {"within_1cm", p.within_1cm}});
+            if (!worst || p.median > worst->median) worst = &p;
+        }
+        out[name] = {{"pairs", r.pairs.size()},
+                     {"per_pair", pairs},
+                     {"skipped", r.skipped},
+                     {"median", r.mean_median},
+                     {"within_1cm", r.mean_within_1cm},
+                     {"gaps", gaps}};
+        if (a.json) continue;
+        std::printf("  %-26s median |dz| %.4f m  within 1 cm %.1f %%  (%zu pairs, %zu skipped)\n",
+                    name.c_str(), r.mean_median, 100 * r.mean_within_1cm, r.pairs.size(),
+                    r.skipped);
+        if (worst) {
+            std::printf("    %-24s frames %zu-%zu, median |dz| %.4f m\n", "worst pair",
+                        lo + worst->i, lo + worst->j, worst->median);
+        }
+        for (const auto& g : r.gaps) {
+            std::printf("    gap %-4d %-15s median |dz| %.4f m  within 1 cm %.1f %%  (%zu pairs)\n",
+                        g.gap, "frames", g.mean_median, 100 * g.mean_within_1cm, g.pairs);
+        }
+    }
+    return out;
 }
 
 /// Trajectory top view, ATE over time and (with --report) ms per stage, into a.plots.
@@ -62,9 +141,14 @@ int run_eval(const EvalArgs& a) {
     nlohmann::json j;
     Trajectory gt, est;
     const bool have_traj = !a.gt.empty() && !a.est.empty();
-    if (!a.gt.empty() != !a.est.empty()) throw std::invalid_argument("--gt and --est go together");
-    if (!have_traj && (a.mesh.empty() || a.gt_mesh.empty()))
-        throw std::invalid_argument("give --gt and --est, or --mesh and --gt-mesh (or all four)");
+    const bool consistency = !a.sequence.empty();
+    if (!a.gt.empty() != !a.est.empty() && !(consistency && !a.est.empty()))
+        throw std::invalid_argument("--gt and --est go together (or --est with --sequence)");
+    if (!have_traj && !consistency && (a.mesh.empty() || a.gt_mesh.empty())) {
+        throw std::invalid_argument(
+            "give --gt and --est, or --mesh and --gt-mesh (or all four), or --sequence and --est");
+    }
+    if (consistency && a.est.empty()) throw std::invalid_argument("--sequence needs --est");
     if (!a.mesh.empty() != !a.gt_mesh.empty())
         throw std::invalid_argument("--mesh and --gt-mesh go together");
     if (!a.plots.empty() && !have_traj) throw std::invalid_argument("--plots needs --gt and --est");
@@ -109,6 +193,15 @@ int run_eval(const EvalArgs& a) {
             j["rpe"] = {{"error", e.what()}};
         }
     }
+    if (consistency) {
+        if (!have_traj) {
+            est = read_trajectory(a.est);
+            if (est.empty()) throw std::invalid_argument("estimate '" + a.est + "' has no poses");
+        }
+        std::vector<std::pair<std::string, const Trajectory*>> trajs{{"estimate", &est}};
+        if (have_traj) trajs.emplace_back("ground truth", &gt);
+        j["consistency"] = run_consistency(a, trajs);
+    }
     if (!a.mesh.empty()) {
         TriMesh mesh = read_mesh(a.mesh);
         const TriMesh gt_mesh = read_mesh(a.gt_mesh);
@@ -147,13 +240,17 @@ int run_eval(const EvalArgs& a) {
 Command add_eval_command(CLI::App& app) {
     auto a = std::make_shared<EvalArgs>();
     auto* c = app.add_subcommand("eval",
-                                 "Trajectory error (ATE, RPE) and mesh error against ground truth");
+                                 "Trajectory error (ATE, RPE) and mesh error against ground truth, "
+                                 "and depth consistency without it");
     c->footer(
         "Examples:\n  vscan eval --gt seq/groundtruth.txt --est out/trajectory.txt\n"
         "  vscan eval --gt seq/groundtruth.txt --est out/trajectory.txt --mesh out/mesh.ply "
         "--gt-mesh seq/gt_mesh.ply\n"
         "  vscan eval --gt seq/groundtruth.txt --est out/trajectory.txt --plots out/plots "
-        "--report out/report.json");
+        "--report out/report.json\n"
+        "  vscan eval --sequence seq --est out/trajectory.txt   # no ground truth needed\n"
+        "  vscan eval --sequence 7scenes_redkitchen --camera 7scenes --depth-scale 1000 "
+        "--est out/trajectory.txt --gt 7scenes_redkitchen/groundtruth.txt");
     c->add_option("--gt", a->gt, "Ground-truth trajectory (TUM format)")->check(CLI::ExistingFile);
     c->add_option("--est", a->est, "Estimated trajectory (TUM format)")->check(CLI::ExistingFile);
     c->add_option("--max-diff", a->max_diff, "Max timestamp difference for matching, s")
@@ -175,6 +272,29 @@ Command add_eval_command(CLI::App& app) {
                   "A scan's report.json: adds stage_times.png (ms per stage per frame) to --plots")
         ->check(CLI::ExistingFile);
     c->add_option("--plot-title", a->plot_title, "Title prefix of the plots (e.g. the sequence)");
+    c->add_option("--sequence", a->sequence,
+                  "Score --est (and --gt) without ground truth: reproject each pair's depth "
+                  "images into each other with the poses; print the median |dz| of overlapping "
+                  "pixels and the share within 1 cm (TUM-format sequence directory)")
+        ->check(CLI::ExistingDirectory);
+    c->add_option("--intrinsics", a->intrinsics,
+                  "With --sequence: fx,fy,cx,cy[,width,height] (overrides --camera)");
+    c->add_option("--camera", a->camera,
+                  "With --sequence: camera preset, " + camera_preset_names() +
+                      " (default: detected from the directory name, else tum-fr1)");
+    c->add_option("--depth-scale", a->depth_scale,
+                  "With --sequence: depth units per metre (TUM 5000, 7-Scenes 1000)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--gaps", a->consistency.gaps,
+                  "With --sequence: frames between the two images of a pair")
+        ->capture_default_str()
+        ->delimiter(',')
+        ->check(CLI::PositiveNumber);
+    c->add_option("--stride", a->consistency.stride,
+                  "With --sequence: frames between the first images of successive pairs")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
     c->add_flag("--json", a->json,
                 "Print JSON (keys ate.rmse, rpe.translation.rmse, mesh.accuracy.median, ...)");
     return {c, [a] { return run_eval(*a); }};
