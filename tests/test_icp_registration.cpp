@@ -347,5 +347,48 @@ INSTANTIATE_TEST_SUITE_P(Models, StanfordTest,
                          ::testing::Values("stanford-bunny.obj", "dragon.ply", "armadillo.obj",
                                            "bunny.off"));
 
+// Sparse ICP on a small blob: the same two registrations as the BlobTests above at 3000 points,
+// so that the sanitizer run (tools/sanitize.sh, which leaves out the 20000-point BlobTests
+// carrying Sparse ICP: 150-160 s each under ASan) still runs every line of it. Fewer points
+// register less exactly: the bounds are an order of magnitude looser than the BlobTests'.
+TEST(SmallBlob, SparseIcpRecoversThirtyDegreesAndResistsOutliers) {
+    const PointCloud a = sample_blob(3000, 11), b = sample_blob(3000, 12);
+    {
+        const Eigen::Isometry3d T = make_transform(30, {-1, 0.5, 1}, {-0.2, 0.1, 0.3});
+        const Pair pair = make_pair(a, b, T, 0.25, 2);
+        AlignConfig config;
+        config.method = Method::Sparse;
+        const Errors e =
+            errors(align(pair.source, pair.target, Eigen::Isometry3d::Identity(), config), pair);
+        std::printf("align, sparse: %.4f deg, %.5f D\n", e.rotation_deg, e.translation);
+        EXPECT_LT(e.rotation_deg, 1.0);  // 0.33 deg
+        EXPECT_LT(e.translation, 0.005);
+    }
+    {
+        const Eigen::Isometry3d T = make_transform(20, {1, 1, 0}, {0.05, 0, 0});
+        const Pair pair = make_pair(a, b, T, 0.4, 4);
+        const Eigen::Isometry3d T0 = make_transform(5, {0, 0, 1}, {0, 0, 0}) * T;
+        PointCloud target = pair.target;
+        estimate_normals(target);
+        const KdTreeSearch tree(target);
+        const float D = float(pair.diagonal);
+        IcpConfig c;
+        c.kernel = {KernelType::L2, D, 0.5f};
+        c.max_distance = 0.1f * D;
+        c.max_iterations = 60;
+        const Errors l2 = errors(register_rigid(pair.source, tree, T0, c), pair);
+        SparseIcpConfig sc;
+        sc.point_to_plane = true;
+        sc.max_distance = 0.1f * D;
+        sc.max_icp = 40;
+        const Errors sparse = errors(sparse_icp(pair.source, tree, T0, sc), pair);
+        std::printf("outliers: L2 %.4f deg %.5f D, sparse %.4f deg %.5f D\n", l2.rotation_deg,
+                    l2.translation, sparse.rotation_deg, sparse.translation);
+        // As the 20000-point BlobTest: under half of L2's error (1.83 vs 0.52 deg here).
+        EXPECT_LT(sparse.rotation_deg, 0.5 * l2.rotation_deg);
+        EXPECT_LT(sparse.translation, 0.5 * l2.translation);
+    }
+}
+
 }  // namespace
 }  // namespace vscan::icp

@@ -99,11 +99,12 @@ void BM_Integrate(benchmark::State& state) {
 }
 
 /// Raycast at the frame's pose: range(0) = 1 starts each ray from the prediction at the
-/// previous pose (as the scanner does), 0 from the projected leaf bounds; range(1) = level.
+/// previous pose (as the scanner does), 0 from the projected leaf bounds; range(1) = level;
+/// range(2) = 1 also samples the colour (as the scanner does where the photometric term is on).
 void BM_Raycast(benchmark::State& state) {
     const Fixture& f = fixture();
     raycast::RaycastConfig config;
-    config.compute_color = false;  // as the scanner tracks (geometry only)
+    config.compute_color = state.range(2) != 0;
     config.level = int(state.range(1));
     const bool from_previous = state.range(0) != 0;
     raycast::Prediction previous = raycast::raycast(f.volume, f.K, f.T_previous, config);
@@ -131,10 +132,11 @@ BENCHMARK(BM_Preprocess)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_IcpIteration)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Integrate)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Raycast)
-    ->ArgNames({"from_previous", "level"})
-    ->Args({0, 0})
-    ->Args({1, 0})
-    ->Args({1, 1})
+    ->ArgNames({"from_previous", "level", "color"})
+    ->Args({0, 0, 0})
+    ->Args({1, 0, 0})
+    ->Args({1, 1, 0})
+    ->Args({1, 1, 1})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MarchingCubes)->Unit(benchmark::kMillisecond);
 

@@ -17,8 +17,11 @@ JOBS="${JOBS:-2}"
 # scans (SynthScan 120 frames, SurfelScan 60 frames). Under ASan they took about 3 and 2.8 min each
 # (clean clone, session 4) and repeat per frame the code that shorter sanitized tests already run:
 # the ScannerCheckpoint scans (TSDF tracking, fusion, raycast, meshing, every writer) and the
-# SurfelMap tests. Their accuracy bounds are checked in the normal build.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault}"
+# SurfelMap tests. Their accuracy bounds are checked in the normal build. Likewise the two
+# 20000-point BlobTests that carry Sparse ICP (150-160 s each under ASan, 5 s in the release
+# build): SmallBlob.SparseIcpRecoversThirtyDegreesAndResistsOutliers runs the same code on 3000
+# points.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
