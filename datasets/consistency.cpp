@@ -137,6 +137,38 @@ ConsistencyResult depth_consistency(const std::function<DepthImage(size_t)>& dep
     return result;
 }
 
+SequenceConsistency sequence_consistency(const TumSequence& sequence,
+                                         const std::vector<const Trajectory*>& trajectories,
+                                         const ConsistencyConfig& config, double max_difference) {
+    SequenceConsistency out;
+    if (trajectories.empty()) return out;
+    std::vector<double> stamps;
+    stamps.reserve(sequence.size());
+    for (const auto& e : sequence.entries()) stamps.push_back(e.depth_timestamp);
+    const auto first_poses = poses_at(stamps, *trajectories.front(), max_difference);
+    size_t lo = 0, hi = first_poses.size();
+    while (lo < hi && !first_poses[lo]) ++lo;
+    while (hi > lo && !first_poses[hi - 1]) --hi;
+    if (lo == hi) {
+        throw std::invalid_argument("no pose at a depth stamp of '" + sequence.directory() +
+                                    "' (within " + std::to_string(max_difference) + " s)");
+    }
+    out.first = lo;
+    out.last = hi - 1;
+    const auto depth = [&](size_t k) { return sequence.load(lo + k).depth; };
+    for (const Trajectory* t : trajectories) {
+        auto poses = poses_at(stamps, *t, max_difference);
+        poses = {poses.begin() + std::ptrdiff_t(lo), poses.begin() + std::ptrdiff_t(hi)};
+        ConsistencyResult r = depth_consistency(depth, poses, sequence.intrinsics(), config);
+        for (auto& p : r.pairs) {
+            p.i += lo;
+            p.j += lo;
+        }
+        out.results.push_back(std::move(r));
+    }
+    return out;
+}
+
 std::vector<std::optional<Eigen::Isometry3d>> poses_at(const std::vector<double>& stamps,
                                                        const Trajectory& trajectory,
                                                        double max_difference) {

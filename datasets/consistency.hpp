@@ -14,6 +14,7 @@
 
 #include "io/camera.hpp"
 #include "io/image.hpp"
+#include "io/sequence.hpp"
 #include "io/trajectory.hpp"
 
 namespace vscan::eval {
@@ -57,6 +58,19 @@ struct ConsistencyResult {
 ConsistencyResult depth_consistency(const std::function<DepthImage(size_t)>& depth,
                                     const std::vector<std::optional<Eigen::Isometry3d>>& poses,
                                     const Intrinsics& K, const ConsistencyConfig& config = {});
+
+/// Depth consistency of each trajectory over the frames of `sequence` from the first to the last
+/// that trajectories[0] has a pose for (a scan of part of a sequence is scored on that part),
+/// poses matched to the depth stamps by poses_at. Frame indices in the pairs are the sequence's.
+/// Throws std::invalid_argument when trajectories[0] has no pose at any depth stamp.
+struct SequenceConsistency {
+    size_t first = 0, last = 0;              ///< the frames scored
+    std::vector<ConsistencyResult> results;  ///< one per trajectory, in order
+};
+SequenceConsistency sequence_consistency(const TumSequence& sequence,
+                                         const std::vector<const Trajectory*>& trajectories,
+                                         const ConsistencyConfig& config = {},
+                                         double max_difference = 0.02);
 
 /// The trajectory's pose at each of `stamps`: matched one-to-one, closest first, within
 /// max_difference seconds (as the ATE matches them); std::nullopt where none matches.

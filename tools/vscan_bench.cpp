@@ -11,13 +11,16 @@
 
 #include <nlohmann/json.hpp>
 
+#include "datasets/consistency.hpp"
 #include "datasets/evaluate.hpp"
 #include "datasets/plots.hpp"
 #include "io/camera.hpp"
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
+#include "io/sequence.hpp"
 #include "io/trajectory.hpp"
 #include "tools/commands.hpp"
+#include "tools/consistency_json.hpp"
 
 namespace vscan::cli {
 namespace {
@@ -230,6 +233,25 @@ int run_bench(const BenchArgs& a) {
                     r["eval_error"] = err.what();
                 }
             }
+            // Without ground truth too: how well the poses lay the depth images on one another
+            // (and the ground truth's poses, where there is one).
+            try {
+                SequenceOptions so;
+                so.camera = e.value("camera", std::string());
+                so.depth_scale = e.value("depth_scale", 5000.0);
+                so.first_frame = e.value("first", 0);
+                so.max_frames = e.value("frames", -1);
+                const TumSequence sequence(seq.string(), so);
+                const Trajectory est = read_trajectory((out / "trajectory.txt").string());
+                std::vector<const Trajectory*> trajs{&est};
+                if (!gt.empty()) trajs.push_back(&gt);
+                const auto sc = eval::sequence_consistency(sequence, trajs);
+                r["consistency"] = consistency_json(sc.results[0]);
+                if (sc.results.size() > 1) r["consistency_gt"] = consistency_json(sc.results[1]);
+            } catch (const std::exception& err) {
+                std::fprintf(stderr, "bench: %s: depth consistency not computed: %s\n",
+                             name.c_str(), err.what());
+            }
             if (peer && peer->ok()) {
                 const fs::path peer_out = out / "peer_open3d";
                 const std::string log = out.string() + ".peer.log";
@@ -259,8 +281,9 @@ int run_bench(const BenchArgs& a) {
     // The table.
     std::ostringstream md;
     md << "| sequence | frames | lost | ATE RMSE (cm) | RPE t (cm/s) | RPE r (°/s) | mesh acc. "
-          "median (mm) | compl. ≤2 cm | fps | decode | preprocess | track | integrate | raycast | "
-          "peak RSS (MB) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+          "median (mm) | compl. ≤2 cm | depth Δz scan / GT (mm) | fps | decode | preprocess | "
+          "track | integrate | raycast | peak RSS (MB) |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const auto& r : results) {
         const auto& rep = r["report"];
         auto opt = [&](const char* key, double scale, const char* f) {
@@ -270,7 +293,12 @@ int run_bench(const BenchArgs& a) {
            << rep["frames_lost"].get<int>() << " | " << opt("ate_rmse", 100, "%.2f") << " | "
            << opt("rpe_t_rmse", 100, "%.2f") << " | " << opt("rpe_r_rmse", 1, "%.2f") << " | "
            << opt("mesh_accuracy_median", 1000, "%.2f") << " | "
-           << opt("mesh_completeness_2cm", 100, "%.0f %%") << " | "
+           << opt("mesh_completeness_2cm", 100, "%.0f %%") << " | ";
+        const auto dz = [&](const char* key) {
+            return r.contains(key) ? fmt("%.1f", 1000 * r[key]["median"].get<double>())
+                                   : std::string("–");
+        };
+        md << dz("consistency") << " / " << dz("consistency_gt") << " | "
            << fmt("%.1f", rep["fps"].get<double>());
         for (const char* s : {"decode", "preprocess", "track", "integrate", "raycast"})
             md << " | " << fmt("%.1f", rep["stages"][s].get<double>());
@@ -327,7 +355,9 @@ Command add_bench_command(CLI::App& app) {
         "Example:\n  vscan bench datasets/manifests/synthetic.json datasets/manifests/shared.json "
         "-o bench_out\n"
         "  vscan bench datasets/manifests/shared.json -o bench_out --peer\n"
-        "Stage columns are mean milliseconds per frame. Each sequence's directory gets "
+        "Stage columns are mean milliseconds per frame. \"depth Δz\" is the depth consistency "
+        "of the scan's poses and of the ground truth's (median |dz| of reprojected depth "
+        "images, as vscan eval --sequence). Each sequence's directory gets "
         "stage_times.png, and with ground truth trajectory_topview.png and ate_over_time.png.");
     c->add_option("manifests", a->manifests, "Manifest JSON files (see datasets/manifests/)")
         ->required()

@@ -13,6 +13,7 @@
 #include "io/sequence.hpp"
 #include "io/trajectory.hpp"
 #include "tools/commands.hpp"
+#include "tools/consistency_json.hpp"
 
 namespace vscan::cli {
 namespace {
@@ -48,61 +49,35 @@ nlohmann::json run_consistency(
     so.camera = a.camera;
     if (!a.intrinsics.empty()) so.intrinsics = parse_intrinsics(a.intrinsics);
     const TumSequence sequence(a.sequence, so);
-    std::vector<double> stamps;
-    for (const auto& e : sequence.entries()) stamps.push_back(e.depth_timestamp);
-    // The frames from the first to the last that the first trajectory (the estimate) has a pose
-    // for: a scan of part of a sequence is scored on that part.
-    const auto first_poses = eval::poses_at(stamps, *trajs.front().second, a.max_diff);
-    size_t lo = 0, hi = first_poses.size();
-    while (lo < hi && !first_poses[lo]) ++lo;
-    while (hi > lo && !first_poses[hi - 1]) --hi;
-    if (lo == hi) {
-        throw std::invalid_argument("'" + trajs.front().first +
-                                    "' has no pose at a depth stamp of '" + a.sequence +
-                                    "' (within --max-diff " + std::to_string(a.max_diff) + " s)");
+    std::vector<const Trajectory*> list;
+    for (const auto& t : trajs) list.push_back(t.second);
+    eval::SequenceConsistency sc;
+    try {
+        sc = eval::sequence_consistency(sequence, list, a.consistency, a.max_diff);
+    } catch (const std::invalid_argument& e) {
+        throw std::invalid_argument("'" + a.est + "' has " + e.what());
     }
-    const auto depth = [&](size_t k) { return sequence.load(lo + k).depth; };
     nlohmann::json out = nlohmann::json::object();
     if (!a.json) {
-        std::printf("%-28s %s, frames %zu-%zu, gaps", "depth consistency", a.sequence.c_str(), lo,
-                    hi - 1);
+        std::printf("%-28s %s, frames %zu-%zu, gaps", "depth consistency", a.sequence.c_str(),
+                    sc.first, sc.last);
         for (int g : a.consistency.gaps) std::printf(" %d", g);
         std::printf(" frames, every %d\n", a.consistency.stride);
     }
-    for (const auto& [name, traj] : trajs) {
-        auto poses = eval::poses_at(stamps, *traj, a.max_diff);
-        poses = {poses.begin() + std::ptrdiff_t(lo), poses.begin() + std::ptrdiff_t(hi)};
-        const auto r = eval::depth_consistency(depth, poses, sequence.intrinsics(), a.consistency);
-        nlohmann::json gaps = nlohmann::json::array();
-        for (const auto& g : r.gaps) {
-            gaps.push_back({{"gap", g.gap},
-                            {"pairs", g.pairs},
-                            {"median", g.mean_median},
-                            {"within_1cm", g.mean_within_1cm}});
-        }
-        nlohmann::json pairs = nlohmann::json::array();
-        const eval::ConsistencyPair* worst = nullptr;
-        for (const auto& p : r.pairs) {
-            pairs.push_back({{"i", lo + p.i},
-                             {"j", lo + p.j},
-                             {"compared", p.compared},
-                             {"median", p.median},
-                             {"within_1cm", p.within_1cm}});
-            if (!worst || p.median > worst->median) worst = &p;
-        }
-        out[name] = {{"pairs", r.pairs.size()},
-                     {"per_pair", pairs},
-                     {"skipped", r.skipped},
-                     {"median", r.mean_median},
-                     {"within_1cm", r.mean_within_1cm},
-                     {"gaps", gaps}};
+    for (size_t k = 0; k < trajs.size(); ++k) {
+        const std::string& name = trajs[k].first;
+        const eval::ConsistencyResult& r = sc.results[k];
+        out[name] = consistency_json(r);
         if (a.json) continue;
         std::printf("  %-26s median |dz| %.4f m  within 1 cm %.1f %%  (%zu pairs, %zu skipped)\n",
                     name.c_str(), r.mean_median, 100 * r.mean_within_1cm, r.pairs.size(),
                     r.skipped);
+        const eval::ConsistencyPair* worst = nullptr;
+        for (const auto& p : r.pairs)
+            if (!worst || p.median > worst->median) worst = &p;
         if (worst) {
-            std::printf("    %-24s frames %zu-%zu, median |dz| %.4f m\n", "worst pair",
-                        lo + worst->i, lo + worst->j, worst->median);
+            std::printf("    %-24s frames %zu-%zu, median |dz| %.4f m\n", "worst pair", worst->i,
+                        worst->j, worst->median);
         }
         for (const auto& g : r.gaps) {
             std::printf("    gap %-4d %-15s median |dz| %.4f m  within 1 cm %.1f %%  (%zu pairs)\n",
