@@ -43,15 +43,67 @@ struct RangeTiles {
     }
 };
 
+/// The tiles that a sphere (camera frame) may project into: false when it lies outside the
+/// depth range or the image. A sphere reaching the camera plane may cover every tile. Monotone:
+/// a sphere inside another is never given more tiles, so a node whose sphere is refused holds
+/// no leaf that would be given any.
+struct TileSpan {
+    int tx0, tx1, ty0, ty1;
+    float z_lo, z_hi;
+};
+bool project_sphere(const Eigen::Vector3f& centre, float radius, const Intrinsics& K, int tw,
+                    int th, const RaycastConfig& cfg, TileSpan& span) {
+    span.z_lo = centre.z() - radius;
+    span.z_hi = centre.z() + radius;
+    if (span.z_hi < cfg.min_depth || span.z_lo > cfg.max_depth) return false;
+    span.tx0 = 0, span.tx1 = tw - 1, span.ty0 = 0, span.ty1 = th - 1;
+    if (span.z_lo > 1e-3f) {
+        const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
+        // Extremes of (x -+ r) / z over z in [z_lo, z_hi] bound the projected sphere.
+        const float xl = centre.x() - radius, xh = centre.x() + radius;
+        const float yl = centre.y() - radius, yh = centre.y() + radius;
+        const float u_lo = fx * xl / (xl >= 0 ? span.z_hi : span.z_lo) + cx;
+        const float u_hi = fx * xh / (xh >= 0 ? span.z_lo : span.z_hi) + cx;
+        const float v_lo = fy * yl / (yl >= 0 ? span.z_hi : span.z_lo) + cy;
+        const float v_hi = fy * yh / (yh >= 0 ? span.z_lo : span.z_hi) + cy;
+        if (u_hi < 0 || v_hi < 0 || u_lo > float(K.width - 1) || v_lo > float(K.height - 1)) {
+            return false;
+        }
+        span.tx0 = std::max(0, int(std::floor(u_lo)) / kTile);
+        span.tx1 = std::min(tw - 1, int(std::ceil(u_hi)) / kTile);
+        span.ty0 = std::max(0, int(std::floor(v_lo)) / kTile);
+        span.ty1 = std::min(th - 1, int(std::ceil(v_hi)) / kTile);
+    }
+    return true;
+}
+
 RangeTiles project_leaves(const tsdf::Volume& volume, const Intrinsics& K,
                           const Eigen::Isometry3f& T_cw, const RaycastConfig& cfg) {
     const int tw = (K.width + kTile - 1) / kTile, th = (K.height + kTile - 1) / kTile;
-    std::vector<const FloatLeaf*> leaves;
-    volume.tsdf->tree().getNodes(leaves);
     const float vs = volume.config().voxel_size;
+    // The leaves of the level-1 nodes (128^3 voxels) that can be in view: a node whose bounding
+    // sphere misses the view holds no leaf that could be in it, so per frame the work follows
+    // what is seen, not the whole map.
+    std::vector<const tsdf::FloatSampler::Node1*> nodes;
+    volume.tsdf->tree().getNodes(nodes);
+    constexpr float kNodeDim = float(tsdf::FloatSampler::Node1::DIM);
+    // The farthest leaf sphere's reach from the node's centre, and a voxel against rounding.
+    const float node_radius =
+        (0.5f * (kNodeDim - 8.0f) * std::sqrt(3.0f) + 4.0f * std::sqrt(3.0f) + 1.5f) * vs;
+    std::vector<const FloatLeaf*> leaves;
+    for (const auto* node : nodes) {
+        const openvdb::Coord o = node->origin();
+        const Eigen::Vector3f centre_index(float(o.x()) + 0.5f * kNodeDim - 0.5f,
+                                           float(o.y()) + 0.5f * kNodeDim - 0.5f,
+                                           float(o.z()) + 0.5f * kNodeDim - 0.5f);
+        TileSpan span;
+        if (!project_sphere(T_cw * (centre_index * vs), node_radius, K, tw, th, cfg, span)) {
+            continue;
+        }
+        for (auto it = node->cbeginChildOn(); it; ++it) leaves.push_back(&*it);
+    }
     // Bounding sphere of the points whose trilinear cell has its min corner in the leaf.
     const float radius = (4.0f * std::sqrt(3.0f) + 0.5f) * vs;
-    const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
     tbb::combinable<RangeTiles> partial([&] { return RangeTiles(tw, th); });
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 256), [&](const auto& r) {
         RangeTiles& tiles = partial.local();
@@ -60,27 +112,12 @@ RangeTiles project_leaves(const tsdf::Volume& volume, const Intrinsics& K,
             const openvdb::Coord o = leaves[i]->origin();
             const Eigen::Vector3f centre_index(float(o.x()) + 3.5f, float(o.y()) + 3.5f,
                                                float(o.z()) + 3.5f);
-            const Eigen::Vector3f centre = T_cw * (centre_index * vs);
-            const float z_lo = centre.z() - radius, z_hi = centre.z() + radius;
-            if (z_hi < cfg.min_depth || z_lo > cfg.max_depth) continue;
-            int tx0 = 0, tx1 = tw - 1, ty0 = 0, ty1 = th - 1;
-            if (z_lo > 1e-3f) {
-                // Extremes of (x -+ r) / z over z in [z_lo, z_hi] bound the projected sphere.
-                const float xl = centre.x() - radius, xh = centre.x() + radius;
-                const float yl = centre.y() - radius, yh = centre.y() + radius;
-                const float u_lo = fx * xl / (xl >= 0 ? z_hi : z_lo) + cx;
-                const float u_hi = fx * xh / (xh >= 0 ? z_lo : z_hi) + cx;
-                const float v_lo = fy * yl / (yl >= 0 ? z_hi : z_lo) + cy;
-                const float v_hi = fy * yh / (yh >= 0 ? z_lo : z_hi) + cy;
-                if (u_hi < 0 || v_hi < 0 || u_lo > float(K.width - 1) ||
-                    v_lo > float(K.height - 1)) {
-                    continue;
-                }
-                tx0 = std::max(0, int(std::floor(u_lo)) / kTile);
-                tx1 = std::min(tw - 1, int(std::ceil(u_hi)) / kTile);
-                ty0 = std::max(0, int(std::floor(v_lo)) / kTile);
-                ty1 = std::min(th - 1, int(std::ceil(v_hi)) / kTile);
+            TileSpan span;
+            if (!project_sphere(T_cw * (centre_index * vs), radius, K, tw, th, cfg, span)) {
+                continue;
             }
+            const int tx0 = span.tx0, tx1 = span.tx1, ty0 = span.ty0, ty1 = span.ty1;
+            const float z_lo = span.z_lo, z_hi = span.z_hi;
             for (int ty = ty0; ty <= ty1; ++ty) {
                 for (int tx = tx0; tx <= tx1; ++tx) {
                     const size_t k = size_t(ty) * tw + tx;

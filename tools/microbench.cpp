@@ -6,6 +6,7 @@
 // (--benchmark_filter=Raycast, --benchmark_repetitions=5, --benchmark_format=json ...).
 #include <benchmark/benchmark.h>
 
+#include <cmath>
 #include <cstdio>
 #include <memory>
 
@@ -116,6 +117,31 @@ void BM_Raycast(benchmark::State& state) {
     }
 }
 
+/// Raycast as the scanner does (from the previous prediction, level 1, colour) with range(0)
+/// leaves of observed surface added 30 m behind the camera: a map grown far beyond the view.
+/// The per-frame cost should follow what is in view, not the map's size.
+void BM_RaycastLargeMap(benchmark::State& state) {
+    const Fixture& f = fixture();
+    tsdf::Volume volume = f.volume.clone();
+    const Eigen::Vector3d behind =
+        f.frame.T_world_camera * Eigen::Vector3d(0, 0, -30.0);  // metres, out of view
+    const openvdb::Coord c0 = openvdb::Coord::round(
+        openvdb::Vec3d(behind.x(), behind.y(), behind.z()) / double(volume.config().voxel_size));
+    auto acc = volume.tsdf->getAccessor();
+    const int n = int(state.range(0)), side = int(std::ceil(std::sqrt(double(n))));
+    for (int k = 0; k < n; ++k)  // a wall of leaves, one observed voxel each
+        acc.setValueOn(c0.offsetBy(8 * (k % side), 8 * (k / side), 0), 0.01f);
+    raycast::RaycastConfig config;
+    config.level = 1;
+    raycast::Prediction previous = raycast::raycast(volume, f.K, f.T_previous, config);
+    raycast::Prediction out;
+    for (auto _ : state) {
+        raycast::raycast_into(volume, f.K, f.frame.T_world_camera, config, &previous, out);
+        benchmark::DoNotOptimize(out.depth.data.data());
+    }
+    state.counters["leaves"] = double(volume.leaf_count());
+}
+
 void BM_MarchingCubes(benchmark::State& state) {
     const Fixture& f = fixture();
     for (auto _ : state) {
@@ -138,6 +164,7 @@ BENCHMARK(BM_Raycast)
     ->Args({1, 1, 0})
     ->Args({1, 1, 1})
     ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RaycastLargeMap)->Arg(0)->Arg(200000)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MarchingCubes)->Unit(benchmark::kMillisecond);
 
 BENCHMARK_MAIN();
