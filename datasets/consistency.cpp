@@ -3,12 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <numeric>
 #include <stdexcept>
 #include <string>
 
 #include <tbb/parallel_for.h>
-
-#include "io/association.hpp"
 
 namespace vscan::eval {
 namespace {
@@ -172,12 +171,37 @@ SequenceConsistency sequence_consistency(const TumSequence& sequence,
 std::vector<std::optional<Eigen::Isometry3d>> poses_at(const std::vector<double>& stamps,
                                                        const Trajectory& trajectory,
                                                        double max_difference) {
-    std::vector<double> t;
-    t.reserve(trajectory.size());
-    for (const auto& p : trajectory) t.push_back(p.timestamp);
+    std::vector<size_t> order(trajectory.size());
+    std::iota(order.begin(), order.end(), size_t(0));
+    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+        return trajectory[a].timestamp < trajectory[b].timestamp;
+    });
     std::vector<std::optional<Eigen::Isometry3d>> out(stamps.size());
-    for (const auto& [a, b] : associate(stamps, t, max_difference))
-        out[a] = trajectory[b].T_world_camera;
+    for (size_t k = 0; k < stamps.size(); ++k) {
+        const double t = stamps[k];
+        // The first pose at or after t, and the one before it.
+        const auto after = std::lower_bound(order.begin(), order.end(), t, [&](size_t i, double x) {
+            return trajectory[i].timestamp < x;
+        });
+        const StampedPose* hi = after != order.end() ? &trajectory[*after] : nullptr;
+        const StampedPose* lo = after != order.begin() ? &trajectory[*(after - 1)] : nullptr;
+        const bool lo_ok = lo && t - lo->timestamp <= max_difference;
+        const bool hi_ok = hi && hi->timestamp - t <= max_difference;
+        if (lo_ok && hi_ok && hi->timestamp > lo->timestamp) {
+            const double a = (t - lo->timestamp) / (hi->timestamp - lo->timestamp);
+            const Eigen::Quaterniond q0(lo->T_world_camera.linear()),
+                q1(hi->T_world_camera.linear());
+            Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+            T.linear() = q0.slerp(a, q1).toRotationMatrix();
+            T.translation() =
+                (1 - a) * lo->T_world_camera.translation() + a * hi->T_world_camera.translation();
+            out[k] = T;
+        } else if (hi_ok && (!lo_ok || hi->timestamp - t <= t - lo->timestamp)) {
+            out[k] = hi->T_world_camera;
+        } else if (lo_ok) {
+            out[k] = lo->T_world_camera;
+        }
+    }
     return out;
 }
 

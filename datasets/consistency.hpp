@@ -72,8 +72,10 @@ SequenceConsistency sequence_consistency(const TumSequence& sequence,
                                          const ConsistencyConfig& config = {},
                                          double max_difference = 0.02);
 
-/// The trajectory's pose at each of `stamps`: matched one-to-one, closest first, within
-/// max_difference seconds (as the ATE matches them); std::nullopt where none matches.
+/// The trajectory's pose at each of `stamps`: interpolated (slerp, linear translation) between
+/// the poses just before and after it when both are within max_difference seconds, else the
+/// nearest within it, else std::nullopt. A ground truth captured faster than the depth (TUM's
+/// motion capture, 100 Hz) is so read at the depth's own instants.
 std::vector<std::optional<Eigen::Isometry3d>> poses_at(const std::vector<double>& stamps,
                                                        const Trajectory& trajectory,
                                                        double max_difference = 0.02);

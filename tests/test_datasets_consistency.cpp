@@ -168,7 +168,8 @@ TEST(DepthConsistency, SyntheticGroundTruthBeatsPerturbedPoses) {
     }
 }
 
-// poses_at matches stamps one-to-one within the tolerance.
+// poses_at: the pose at a stamp, interpolated between close neighbours, else the nearest
+// within the tolerance, else none.
 TEST(DepthConsistency, PosesAtMatchesStamps) {
     Trajectory t;
     for (int k = 0; k < 3; ++k) {
@@ -185,6 +186,19 @@ TEST(DepthConsistency, PosesAtMatchesStamps) {
     ASSERT_TRUE(poses[2]);
     EXPECT_EQ(poses[2]->translation().x(), 2.0);
     EXPECT_FALSE(poses[3]);
+
+    // Two poses 10 ms apart, the second 1 m along x and turned 10 degrees about z: 4 ms after
+    // the first is 40 % of the way.
+    Trajectory fast(2);
+    fast[0].timestamp = 20.0;
+    fast[1].timestamp = 20.01;
+    fast[1].T_world_camera.translation() = Eigen::Vector3d(1, 0, 0);
+    fast[1].T_world_camera.linear() =
+        Eigen::AngleAxisd(10.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    const auto between = eval::poses_at({20.004}, fast, 0.02);
+    ASSERT_TRUE(between[0]);
+    EXPECT_NEAR(between[0]->translation().x(), 0.4, 1e-9);
+    EXPECT_NEAR(Eigen::AngleAxisd(between[0]->linear()).angle() * 180.0 / M_PI, 4.0, 1e-9);
 }
 
 }  // namespace
