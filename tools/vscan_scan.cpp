@@ -30,6 +30,19 @@ struct ScanArgs {
     scanner::ScanOptions options;
 };
 
+/// The camera options of the scan, as `vscan eval --sequence` takes them.
+std::string camera_args(const ScanArgs& a) {
+    std::string out;
+    if (!a.intrinsics.empty()) out += " --intrinsics " + a.intrinsics;
+    if (!a.camera.empty()) out += " --camera " + a.camera;
+    if (a.depth_scale != 5000.0) {
+        char buf[64];
+        std::snprintf(buf, sizeof buf, " --depth-scale %g", a.depth_scale);
+        out += buf;
+    }
+    return out;
+}
+
 /// Exit codes of an interrupted scan: outputs written for the frames done / aborted at once.
 constexpr int kExitInterrupted = 130;
 constexpr int kExitAborted = 131;
@@ -150,6 +163,12 @@ int run_scan(ScanArgs& a) {
         } catch (const std::exception& e) {
             std::printf("ATE         not computed: %s\n", e.what());
         }
+    } else if (s.frames_tracked > 10) {
+        // No ground truth: the one check left is how well the poses lay the depth on itself.
+        std::printf(
+            "accuracy    no groundtruth.txt; score the poses against the depth with\n"
+            "            vscan eval --sequence %s --est %s/trajectory.txt%s\n",
+            a.sequence.c_str(), a.output.c_str(), camera_args(a).c_str());
     }
     std::printf("outputs     %s/{trajectory.txt, mesh.ply, mesh.glb, %s, report.json}\n",
                 a.output.c_str(),
