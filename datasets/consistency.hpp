@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <functional>
 #include <optional>
+#include <stdexcept>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -43,18 +44,19 @@ struct ConsistencyGap {
 };
 
 struct ConsistencyResult {
-    std::vector<ConsistencyPair> pairs;           ///< in order of gap, then of i
-    std::vector<ConsistencyGap> gaps;             ///< one per configured gap that has pairs
-    double mean_median = 0, mean_within_1cm = 0;  ///< over all pairs
+    std::vector<ConsistencyPair> pairs;  ///< by increasing gap, then i
+    std::vector<ConsistencyGap> gaps;    ///< one per distinct gap that has pairs, increasing
+    double mean_median = 0, mean_within_1cm = 0;  ///< over all pairs; 0 when there are none
     size_t skipped = 0;  ///< pairs without both poses, or overlapping too little
 };
 
 /// Depth consistency of `poses` (T_world_camera per frame, std::nullopt where the trajectory has
 /// none) over the frames 0 .. poses.size() - 1 of a sequence whose depth images (metres, 0 =
-/// invalid) `depth` returns. Pairs (i, i + gap) for i = 0, stride, 2 stride, ... per gap. Each
-/// frame is asked for once; `depth` may be called from several threads at once. Throws
-/// std::invalid_argument for a gap or stride below 1, a pixel step below 1 or a non-positive
-/// overlap.
+/// invalid) `depth` returns. Pairs (i, i + gap) for i = 0, stride, 2 stride, ... per distinct
+/// gap. The pairs are scored a batch at a time, so few images are held at once; `depth` may be
+/// called from several threads at once. The median of an even count is the mean of the middle
+/// two. Throws std::invalid_argument for a gap or stride below 1, a pixel step below 1, a
+/// non-positive overlap or a min_overlap outside [0, 1].
 ConsistencyResult depth_consistency(const std::function<DepthImage(size_t)>& depth,
                                     const std::vector<std::optional<Eigen::Isometry3d>>& poses,
                                     const Intrinsics& K, const ConsistencyConfig& config = {});
@@ -62,7 +64,10 @@ ConsistencyResult depth_consistency(const std::function<DepthImage(size_t)>& dep
 /// Depth consistency of each trajectory over the frames of `sequence` from the first to the last
 /// that trajectories[0] has a pose for (a scan of part of a sequence is scored on that part),
 /// poses matched to the depth stamps by poses_at. Frame indices in the pairs are the sequence's.
-/// Throws std::invalid_argument when trajectories[0] has no pose at any depth stamp.
+/// Throws NoPoseAtDepthStamps when trajectories[0] has no pose at any depth stamp.
+struct NoPoseAtDepthStamps : std::invalid_argument {
+    using std::invalid_argument::invalid_argument;
+};
 struct SequenceConsistency {
     size_t first = 0, last = 0;              ///< the frames scored
     std::vector<ConsistencyResult> results;  ///< one per trajectory, in order

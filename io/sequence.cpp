@@ -330,21 +330,25 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
     if (fs::exists(groundtruth, ec)) groundtruth_ = read_trajectory(groundtruth);
 }
 
-Frame TumSequence::load(size_t i) const {
+DepthImage TumSequence::load_depth(size_t i) const {
     if (i >= entries_.size()) {
         throw std::out_of_range("frame " + std::to_string(i) + " of '" + directory_ +
                                 "' is out of range (" + std::to_string(entries_.size()) +
                                 " frames)");
     }
-    const FrameEntry& e = entries_[i];
+    const std::string depth_path = resolve(directory_, entries_[i].depth_path);
+    check_declared_size(intrinsics_, depth_path);
+    DepthImage depth = read_depth(depth_path, options_.depth_scale);
+    check_size(depth, intrinsics_, depth_path);
+    return depth;
+}
+
+Frame TumSequence::load(size_t i) const {
     Frame frame;
+    frame.depth = load_depth(i);  // checks i
+    const FrameEntry& e = entries_[i];
     frame.index = int(i);
     frame.timestamp = e.depth_timestamp;
-
-    const std::string depth_path = resolve(directory_, e.depth_path);
-    check_declared_size(intrinsics_, depth_path);
-    frame.depth = read_depth(depth_path, options_.depth_scale);
-    check_size(frame.depth, intrinsics_, depth_path);
     if (!e.rgb_path.empty()) {
         const std::string rgb_path = resolve(directory_, e.rgb_path);
         check_declared_size(intrinsics_, rgb_path);

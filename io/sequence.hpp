@@ -81,6 +81,8 @@ class TumSequence {
     /// a PNG whose header declares another size than the camera's is refused before decoding.
     /// 0 and 65535 are invalid depth.
     [[nodiscard]] Frame load(size_t i) const;
+    /// The depth image of frame i alone (metres), checked as load() checks it.
+    [[nodiscard]] DepthImage load_depth(size_t i) const;
 
   private:
     std::string directory_;

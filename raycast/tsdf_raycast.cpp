@@ -93,16 +93,17 @@ RangeTiles project_leaves(const tsdf::Volume& volume, const Intrinsics& K,
     std::vector<const FloatLeaf*> leaves;
     for (const auto* node : nodes) {
         const openvdb::Coord o = node->origin();
-        const Eigen::Vector3f centre_index(float(o.x()) + 0.5f * kNodeDim - 0.5f,
-                                           float(o.y()) + 0.5f * kNodeDim - 0.5f,
-                                           float(o.z()) + 0.5f * kNodeDim - 0.5f);
+        const Eigen::Vector3f centre_index(float(o.x()) + 0.5f * kNodeDim,
+                                           float(o.y()) + 0.5f * kNodeDim,
+                                           float(o.z()) + 0.5f * kNodeDim);
         TileSpan span;
         if (!project_sphere(T_cw * (centre_index * vs), node_radius, K, tw, th, cfg, span)) {
             continue;
         }
         for (auto it = node->cbeginChildOn(); it; ++it) leaves.push_back(&*it);
     }
-    // Bounding sphere of the points whose trilinear cell has its min corner in the leaf.
+    // Bounding sphere of the points whose trilinear cell has its min corner in the leaf: the
+    // cube [o, o + 8]^3 in index space, around o + 4, half a voxel to spare.
     const float radius = (4.0f * std::sqrt(3.0f) + 0.5f) * vs;
     tbb::combinable<RangeTiles> partial([&] { return RangeTiles(tw, th); });
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 256), [&](const auto& r) {
@@ -110,8 +111,8 @@ RangeTiles project_leaves(const tsdf::Volume& volume, const Intrinsics& K,
         for (size_t i = r.begin(); i != r.end(); ++i) {
             if (leaves[i]->isEmpty()) continue;
             const openvdb::Coord o = leaves[i]->origin();
-            const Eigen::Vector3f centre_index(float(o.x()) + 3.5f, float(o.y()) + 3.5f,
-                                               float(o.z()) + 3.5f);
+            const Eigen::Vector3f centre_index(float(o.x()) + 4.0f, float(o.y()) + 4.0f,
+                                               float(o.z()) + 4.0f);
             TileSpan span;
             if (!project_sphere(T_cw * (centre_index * vs), radius, K, tw, th, cfg, span)) {
                 continue;

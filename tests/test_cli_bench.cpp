@@ -38,8 +38,8 @@ TEST(CliBench, ScansEvaluatesAndTabulatesAManifest) {
     std::ofstream(dir / "manifest.json") << manifest.dump();
     const fs::path log = dir / "bench.log";
     const std::string cmd = "'" + kVscan + "' bench '" + (dir / "manifest.json").string() +
-                            "' -o '" + (dir / "out").string() + "' --no-plots > '" +
-                            log.string() + "' 2>&1";
+                            "' -o '" + (dir / "out").string() + "' --no-plots > '" + log.string() +
+                            "' 2>&1";
     const int rc = std::system(cmd.c_str());
     std::stringstream output;
     output << std::ifstream(log).rdbuf();
@@ -58,6 +58,7 @@ TEST(CliBench, ScansEvaluatesAndTabulatesAManifest) {
     ASSERT_TRUE(r.contains("consistency")) << r.dump();
     ASSERT_TRUE(r.contains("consistency_gt")) << r.dump();
     EXPECT_EQ(r["consistency"]["pairs"].get<int>(), 1);
+    EXPECT_EQ(r["consistency_gt"]["pairs"].get<int>(), 1);
     EXPECT_LT(r["consistency"]["median"].get<double>(), 0.012);
     EXPECT_LT(r["consistency_gt"]["median"].get<double>(), 0.012);
 }

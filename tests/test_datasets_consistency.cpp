@@ -98,6 +98,7 @@ TEST(DepthConsistency, PlaneSeenTurned) {
         eval::depth_consistency(image, {Eigen::Isometry3d::Identity(), turned}, K, one_pair());
     ASSERT_EQ(right.pairs.size(), 1u);
     EXPECT_LT(right.pairs[0].median, 1e-5);
+    EXPECT_GT(right.pairs[0].compared, size_t(K.width * K.height) / 2);  // most of the view
     const auto wrong = eval::depth_consistency(
         image, {Eigen::Isometry3d::Identity(), Eigen::Isometry3d::Identity()}, K, one_pair());
     ASSERT_EQ(wrong.pairs.size(), 1u);
@@ -127,6 +128,18 @@ TEST(DepthConsistency, SkipsAndRefuses) {
     c = one_pair();
     c.stride = 0;
     EXPECT_THROW((void)eval::depth_consistency(image, {std::nullopt}, K, c), std::invalid_argument);
+    c = one_pair();
+    c.min_overlap = 2;
+    EXPECT_THROW((void)eval::depth_consistency(image, {std::nullopt}, K, c), std::invalid_argument);
+
+    // A gap given twice is one gap: each pair once.
+    c = one_pair();
+    c.gaps = {1, 1};
+    const Eigen::Isometry3d I = Eigen::Isometry3d::Identity();
+    const auto twice = eval::depth_consistency(image, {I, I, I}, K, c);
+    EXPECT_EQ(twice.pairs.size(), 2u);
+    ASSERT_EQ(twice.gaps.size(), 1u);
+    EXPECT_EQ(twice.gaps[0].pairs, 2u);
 }
 
 // On the synthetic sequence the ground truth leaves the sensor noise; the same poses with 2 cm

@@ -347,22 +347,26 @@ INSTANTIATE_TEST_SUITE_P(Models, StanfordTest,
                          ::testing::Values("stanford-bunny.obj", "dragon.ply", "armadillo.obj",
                                            "bunny.off"));
 
-// Sparse ICP on a small blob: the same two registrations as the BlobTests above at 3000 points,
-// so that the sanitizer run (tools/sanitize.sh, which leaves out the 20000-point BlobTests
-// carrying Sparse ICP: 150-160 s each under ASan) still runs every line of it. Fewer points
-// register less exactly: the bounds are an order of magnitude looser than the BlobTests'.
+// The two BlobTests above that carry Sparse ICP, at 3000 points: align from 30 degrees by
+// point-to-point and by Sparse ICP; Sparse ICP against L2 with 40 % outliers. The sanitizer run
+// (tools/sanitize.sh) leaves those 20000-point tests out (150-160 s each under ASan) and runs
+// this instead; the robust kernels of the second are run there by the other BlobTests and the
+// kernel tests. Fewer points register less exactly: the align bound is looser.
 TEST(SmallBlob, SparseIcpRecoversThirtyDegreesAndResistsOutliers) {
     const PointCloud a = sample_blob(3000, 11), b = sample_blob(3000, 12);
     {
         const Eigen::Isometry3d T = make_transform(30, {-1, 0.5, 1}, {-0.2, 0.1, 0.3});
         const Pair pair = make_pair(a, b, T, 0.25, 2);
-        AlignConfig config;
-        config.method = Method::Sparse;
-        const Errors e =
-            errors(align(pair.source, pair.target, Eigen::Isometry3d::Identity(), config), pair);
-        std::printf("align, sparse: %.4f deg, %.5f D\n", e.rotation_deg, e.translation);
-        EXPECT_LT(e.rotation_deg, 1.0);  // 0.33 deg
-        EXPECT_LT(e.translation, 0.005);
+        for (Method method : {Method::PointToPoint, Method::Sparse}) {
+            AlignConfig config;
+            config.method = method;
+            const Errors e = errors(
+                align(pair.source, pair.target, Eigen::Isometry3d::Identity(), config), pair);
+            std::printf("align, method %d: %.4f deg, %.5f D\n", int(method), e.rotation_deg,
+                        e.translation);
+            EXPECT_LT(e.rotation_deg, 1.0) << int(method);  // sparse: 0.33 deg
+            EXPECT_LT(e.translation, 0.005) << int(method);
+        }
     }
     {
         const Eigen::Isometry3d T = make_transform(20, {1, 1, 0}, {0.05, 0, 0});

@@ -6,7 +6,8 @@
 
 namespace vscan::cli {
 
-/// {pairs, skipped, median, within_1cm, gaps: [{gap, pairs, median, within_1cm}],
+/// {pairs, skipped, median, within_1cm (null without pairs), gaps: [{gap, pairs, median,
+/// within_1cm}],
 ///  per_pair: [{i, j, compared, median, within_1cm}]}; metres and fractions.
 inline nlohmann::json consistency_json(const eval::ConsistencyResult& r) {
     nlohmann::json gaps = nlohmann::json::array(), pairs = nlohmann::json::array();
@@ -23,8 +24,13 @@ inline nlohmann::json consistency_json(const eval::ConsistencyResult& r) {
                          {"median", p.median},
                          {"within_1cm", p.within_1cm}});
     }
-    return {{"pairs", r.pairs.size()},         {"skipped", r.skipped}, {"median", r.mean_median},
-            {"within_1cm", r.mean_within_1cm}, {"gaps", gaps},         {"per_pair", pairs}};
+    // No pair, no score: null rather than a perfect 0.
+    const nlohmann::json median =
+        r.pairs.empty() ? nlohmann::json() : nlohmann::json(r.mean_median);
+    const nlohmann::json within =
+        r.pairs.empty() ? nlohmann::json() : nlohmann::json(r.mean_within_1cm);
+    return {{"pairs", r.pairs.size()}, {"skipped", r.skipped}, {"median", median},
+            {"within_1cm", within},    {"gaps", gaps},         {"per_pair", pairs}};
 }
 
 }  // namespace vscan::cli

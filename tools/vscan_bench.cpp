@@ -295,8 +295,9 @@ int run_bench(const BenchArgs& a) {
            << opt("mesh_accuracy_median", 1000, "%.2f") << " | "
            << opt("mesh_completeness_2cm", 100, "%.0f %%") << " | ";
         const auto dz = [&](const char* key) {
-            return r.contains(key) ? fmt("%.1f", 1000 * r[key]["median"].get<double>())
-                                   : std::string("–");
+            return r.contains(key) && r[key]["median"].is_number()
+                       ? fmt("%.1f", 1000 * r[key]["median"].get<double>())
+                       : std::string("–");
         };
         md << dz("consistency") << " / " << dz("consistency_gt") << " | "
            << fmt("%.1f", rep["fps"].get<double>());

@@ -54,8 +54,15 @@ nlohmann::json run_consistency(
     eval::SequenceConsistency sc;
     try {
         sc = eval::sequence_consistency(sequence, list, a.consistency, a.max_diff);
-    } catch (const std::invalid_argument& e) {
+    } catch (const eval::NoPoseAtDepthStamps& e) {
         throw std::invalid_argument("'" + a.est + "' has " + e.what());
+    }
+    if (sc.results.front().pairs.empty()) {
+        throw std::invalid_argument(
+            "depth consistency of '" + a.est + "': no pair of frames (frames " +
+            std::to_string(sc.first) + "-" + std::to_string(sc.last) + ", " +
+            std::to_string(sc.results.front().skipped) +
+            " pairs without both poses or overlapping too little); try smaller --gaps");
     }
     nlohmann::json out = nlohmann::json::object();
     if (!a.json) {
@@ -69,6 +76,11 @@ nlohmann::json run_consistency(
         const eval::ConsistencyResult& r = sc.results[k];
         out[name] = consistency_json(r);
         if (a.json) continue;
+        if (r.pairs.empty()) {
+            std::printf("  %-26s no pairs (%zu without both poses or overlapping too little)\n",
+                        name.c_str(), r.skipped);
+            continue;
+        }
         std::printf("  %-26s median |dz| %.4f m  within 1 cm %.1f %%  (%zu pairs, %zu skipped)\n",
                     name.c_str(), r.mean_median, 100 * r.mean_within_1cm, r.pairs.size(),
                     r.skipped);
@@ -265,11 +277,11 @@ Command add_eval_command(CLI::App& app) {
                   "With --sequence: frames between the two images of a pair")
         ->capture_default_str()
         ->delimiter(',')
-        ->check(CLI::PositiveNumber);
+        ->check(CLI::Range(1, 1000000));
     c->add_option("--stride", a->consistency.stride,
                   "With --sequence: frames between the first images of successive pairs")
         ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+        ->check(CLI::Range(1, 1000000));
     c->add_flag("--json", a->json,
                 "Print JSON (keys ate.rmse, rpe.translation.rmse, mesh.accuracy.median, ...)");
     return {c, [a] { return run_eval(*a); }};
