@@ -160,6 +160,54 @@ class BlobTest : public ::testing::Test {
     PointCloud a = sample_blob(20000, 11), b = sample_blob(20000, 12);
 };
 
+/// align() of the 30-degree pair of blobs a, b (25 % outliers) from the identity by `method`.
+Errors align_thirty_degrees(const PointCloud& a, const PointCloud& b, Method method) {
+    const Eigen::Isometry3d T = make_transform(30, {-1, 0.5, 1}, {-0.2, 0.1, 0.3});
+    const Pair pair = make_pair(a, b, T, 0.25, 2);
+    AlignConfig config;
+    config.method = method;
+    const Errors e =
+        errors(align(pair.source, pair.target, Eigen::Isometry3d::Identity(), config), pair);
+    std::printf("method %d: %.4f deg, %.5f D\n", int(method), e.rotation_deg, e.translation);
+    return e;
+}
+
+/// The outlier case: blobs a, b 20 degrees apart with 40 % outliers inside the correspondence
+/// gate (10 % of the diagonal, so the outliers near the surface are matched), one level at full
+/// resolution, from a 5 degree error.
+struct OutlierCase {
+    Pair pair;
+    Eigen::Isometry3d T0;
+    KdTreeSearch tree;
+    float D;
+
+    OutlierCase(const PointCloud& a, const PointCloud& b)
+        : pair(make_pair(a, b, make_transform(20, {1, 1, 0}, {0.05, 0, 0}), 0.4, 4)),
+          T0(make_transform(5, {0, 0, 1}, {0, 0, 0}) * pair.T_target_source),
+          tree(with_normals(pair.target)),
+          D(float(pair.diagonal)) {}
+
+    static PointCloud with_normals(PointCloud c) {
+        estimate_normals(c);
+        return c;
+    }
+    /// register_rigid with the kernel `type` at scale `scale` D.
+    [[nodiscard]] Errors robust(KernelType type, float scale) const {
+        IcpConfig c;
+        c.kernel = {type, scale * D, 0.5f};
+        c.max_distance = 0.1f * D;
+        c.max_iterations = 60;
+        return errors(register_rigid(pair.source, tree, T0, c), pair);
+    }
+    [[nodiscard]] Errors sparse() const {
+        SparseIcpConfig sc;
+        sc.point_to_plane = true;
+        sc.max_distance = 0.1f * D;
+        sc.max_icp = 40;
+        return errors(sparse_icp(pair.source, tree, T0, sc), pair);
+    }
+};
+
 TEST_F(BlobTest, RecoversLargeRotationForwardAndInverse) {
     const Eigen::Isometry3d T = make_transform(45, {1, 2, 0.5}, {0.3, -0.2, 0.15});
     const Pair pair = make_pair(a, b, T, 0.3, 1);
@@ -182,14 +230,8 @@ TEST_F(BlobTest, RecoversLargeRotationForwardAndInverse) {
 }
 
 TEST_F(BlobTest, PointToPointAndSparseRecoverThirtyDegrees) {
-    const Eigen::Isometry3d T = make_transform(30, {-1, 0.5, 1}, {-0.2, 0.1, 0.3});
-    const Pair pair = make_pair(a, b, T, 0.25, 2);
     for (Method method : {Method::PointToPoint, Method::Sparse}) {
-        AlignConfig config;
-        config.method = method;
-        const Result r = align(pair.source, pair.target, Eigen::Isometry3d::Identity(), config);
-        const Errors e = errors(r, pair);
-        std::printf("method %d: %.4f deg, %.5f D\n", int(method), e.rotation_deg, e.translation);
+        const Errors e = align_thirty_degrees(a, b, method);
         EXPECT_LT(e.rotation_deg, 0.3) << int(method);
         EXPECT_LT(e.translation, 0.003) << int(method);
     }
@@ -216,32 +258,14 @@ TEST_F(BlobTest, LevenbergMarquardtAndTrimmedRecover) {
 }
 
 // The quantitative claim: with 40 % outliers inside the correspondence gate, L2 is pulled off
-// the surface while robust kernels and Sparse ICP are not. One level, full resolution, a gate of
-// 10 % of the diagonal (so the outliers near the surface are matched), from a 5 deg error.
+// the surface while robust kernels and Sparse ICP are not (OutlierCase).
 TEST_F(BlobTest, RobustKernelsAndSparseBeatL2WithOutliers) {
-    const Eigen::Isometry3d T = make_transform(20, {1, 1, 0}, {0.05, 0, 0});
-    const Pair pair = make_pair(a, b, T, 0.4, 4);
-    const Eigen::Isometry3d T0 = make_transform(5, {0, 0, 1}, {0, 0, 0}) * T;
-    PointCloud target = pair.target;
-    estimate_normals(target);
-    const KdTreeSearch tree(target);
-    const float D = float(pair.diagonal);
-    const auto run = [&](KernelType type, float scale) {
-        IcpConfig c;
-        c.kernel = {type, scale * D, 0.5f};
-        c.max_distance = 0.1f * D;
-        c.max_iterations = 60;
-        return errors(register_rigid(pair.source, tree, T0, c), pair);
-    };
-    const Errors l2 = run(KernelType::L2, 1.0f);
-    const Errors tukey = run(KernelType::Tukey, 0.01f);
-    const Errors cauchy = run(KernelType::Cauchy, 0.005f);
-    const Errors lp = run(KernelType::SparseLp, 0.0005f);
-    SparseIcpConfig sc;
-    sc.point_to_plane = true;
-    sc.max_distance = 0.1f * D;
-    sc.max_icp = 40;
-    const Errors sparse = errors(sparse_icp(pair.source, tree, T0, sc), pair);
+    const OutlierCase oc(a, b);
+    const Errors l2 = oc.robust(KernelType::L2, 1.0f);
+    const Errors tukey = oc.robust(KernelType::Tukey, 0.01f);
+    const Errors cauchy = oc.robust(KernelType::Cauchy, 0.005f);
+    const Errors lp = oc.robust(KernelType::SparseLp, 0.0005f);
+    const Errors sparse = oc.sparse();
     std::printf("rotation error: L2 %.4f, Tukey %.4f, Cauchy %.4f, lp %.4f, sparse ICP %.4f deg\n",
                 l2.rotation_deg, tukey.rotation_deg, cauchy.rotation_deg, lp.rotation_deg,
                 sparse.rotation_deg);
@@ -354,44 +378,19 @@ INSTANTIATE_TEST_SUITE_P(Models, StanfordTest,
 // kernel tests. Fewer points register less exactly: the align bound is looser.
 TEST(SmallBlob, SparseIcpRecoversThirtyDegreesAndResistsOutliers) {
     const PointCloud a = sample_blob(3000, 11), b = sample_blob(3000, 12);
-    {
-        const Eigen::Isometry3d T = make_transform(30, {-1, 0.5, 1}, {-0.2, 0.1, 0.3});
-        const Pair pair = make_pair(a, b, T, 0.25, 2);
-        for (Method method : {Method::PointToPoint, Method::Sparse}) {
-            AlignConfig config;
-            config.method = method;
-            const Errors e = errors(
-                align(pair.source, pair.target, Eigen::Isometry3d::Identity(), config), pair);
-            std::printf("align, method %d: %.4f deg, %.5f D\n", int(method), e.rotation_deg,
-                        e.translation);
-            EXPECT_LT(e.rotation_deg, 1.0) << int(method);  // sparse: 0.33 deg
-            EXPECT_LT(e.translation, 0.005) << int(method);
-        }
+    for (Method method : {Method::PointToPoint, Method::Sparse}) {
+        const Errors e = align_thirty_degrees(a, b, method);
+        EXPECT_LT(e.rotation_deg, 1.0) << int(method);  // sparse: 0.33 deg
+        EXPECT_LT(e.translation, 0.005) << int(method);
     }
-    {
-        const Eigen::Isometry3d T = make_transform(20, {1, 1, 0}, {0.05, 0, 0});
-        const Pair pair = make_pair(a, b, T, 0.4, 4);
-        const Eigen::Isometry3d T0 = make_transform(5, {0, 0, 1}, {0, 0, 0}) * T;
-        PointCloud target = pair.target;
-        estimate_normals(target);
-        const KdTreeSearch tree(target);
-        const float D = float(pair.diagonal);
-        IcpConfig c;
-        c.kernel = {KernelType::L2, D, 0.5f};
-        c.max_distance = 0.1f * D;
-        c.max_iterations = 60;
-        const Errors l2 = errors(register_rigid(pair.source, tree, T0, c), pair);
-        SparseIcpConfig sc;
-        sc.point_to_plane = true;
-        sc.max_distance = 0.1f * D;
-        sc.max_icp = 40;
-        const Errors sparse = errors(sparse_icp(pair.source, tree, T0, sc), pair);
-        std::printf("outliers: L2 %.4f deg %.5f D, sparse %.4f deg %.5f D\n", l2.rotation_deg,
-                    l2.translation, sparse.rotation_deg, sparse.translation);
-        // As the 20000-point BlobTest: under half of L2's error (1.83 vs 0.52 deg here).
-        EXPECT_LT(sparse.rotation_deg, 0.5 * l2.rotation_deg);
-        EXPECT_LT(sparse.translation, 0.5 * l2.translation);
-    }
+    const OutlierCase oc(a, b);
+    const Errors l2 = oc.robust(KernelType::L2, 1.0f);
+    const Errors sparse = oc.sparse();
+    std::printf("outliers: L2 %.4f deg %.5f D, sparse %.4f deg %.5f D\n", l2.rotation_deg,
+                l2.translation, sparse.rotation_deg, sparse.translation);
+    // As the 20000-point BlobTest: under half of L2's error (1.83 vs 0.52 deg here).
+    EXPECT_LT(sparse.rotation_deg, 0.5 * l2.rotation_deg);
+    EXPECT_LT(sparse.translation, 0.5 * l2.translation);
 }
 
 }  // namespace
