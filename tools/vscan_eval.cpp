@@ -12,6 +12,7 @@
 #include "io/mesh_io.hpp"
 #include "io/sequence.hpp"
 #include "io/trajectory.hpp"
+#include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/consistency_json.hpp"
 
@@ -26,8 +27,8 @@ struct EvalArgs {
     bool json = false, scale_align = false;
     size_t samples = 200000;
     // Depth consistency (--sequence)
-    std::string sequence, intrinsics, camera;
-    double depth_scale = 5000.0;
+    std::string sequence;
+    CameraArgs cam;
     eval::ConsistencyConfig consistency;
 };
 
@@ -45,9 +46,7 @@ void print_stats(const char* label, const char* unit, const eval::ErrorStats& s)
 nlohmann::json run_consistency(
     const EvalArgs& a, const std::vector<std::pair<std::string, const Trajectory*>>& trajs) {
     SequenceOptions so;
-    so.depth_scale = a.depth_scale;
-    so.camera = a.camera;
-    if (!a.intrinsics.empty()) so.intrinsics = parse_intrinsics(a.intrinsics);
+    a.cam.apply(so);
     const TumSequence sequence(a.sequence, so);
     std::vector<const Trajectory*> list;
     for (const auto& t : trajs) list.push_back(t.second);
@@ -264,15 +263,7 @@ Command add_eval_command(CLI::App& app) {
                   "images into each other with the poses; print the median |dz| of overlapping "
                   "pixels and the share within 1 cm (TUM-format sequence directory)")
         ->check(CLI::ExistingDirectory);
-    c->add_option("--intrinsics", a->intrinsics,
-                  "With --sequence: fx,fy,cx,cy[,width,height] (overrides --camera)");
-    c->add_option("--camera", a->camera,
-                  "With --sequence: camera preset, " + camera_preset_names() +
-                      " (default: detected from the directory name, else tum-fr1)");
-    c->add_option("--depth-scale", a->depth_scale,
-                  "With --sequence: depth units per metre (TUM 5000, 7-Scenes 1000)")
-        ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+    add_camera_options(c, a->cam, "With --sequence: ");
     c->add_option("--gaps", a->consistency.gaps,
                   "With --sequence: frames between the two images of a pair")
         ->capture_default_str()

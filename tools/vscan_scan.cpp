@@ -13,6 +13,7 @@
 #include "io/camera.hpp"
 #include "io/file_util.hpp"
 #include "scanner/scan.hpp"
+#include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 
 namespace vscan::cli {
@@ -20,8 +21,7 @@ namespace {
 
 struct ScanArgs {
     std::string sequence, output = "out";
-    std::string intrinsics, camera;
-    double depth_scale = 5000.0;
+    CameraArgs cam;
     int first = 0, frames = -1, threads = 0;
     bool quiet = false, no_map = false, no_recovery = false;
     std::string map = "tsdf";
@@ -29,19 +29,6 @@ struct ScanArgs {
     scanner::ScanConfig config;
     scanner::ScanOptions options;
 };
-
-/// The camera options of the scan, as `vscan eval --sequence` takes them.
-std::string camera_args(const ScanArgs& a) {
-    std::string out;
-    if (!a.intrinsics.empty()) out += " --intrinsics " + a.intrinsics;
-    if (!a.camera.empty()) out += " --camera " + a.camera;
-    if (a.depth_scale != 5000.0) {
-        char buf[64];
-        std::snprintf(buf, sizeof buf, " --depth-scale %g", a.depth_scale);
-        out += buf;
-    }
-    return out;
-}
 
 /// Exit codes of an interrupted scan: outputs written for the frames done / aborted at once.
 constexpr int kExitInterrupted = 130;
@@ -82,11 +69,9 @@ int run_scan(ScanArgs& a) {
             tbb::global_control::max_allowed_parallelism, size_t(a.threads));
 
     SequenceOptions so;
-    so.depth_scale = a.depth_scale;
-    so.camera = a.camera;
+    a.cam.apply(so);
     so.first_frame = a.first;
     so.max_frames = a.frames;
-    if (!a.intrinsics.empty()) so.intrinsics = parse_intrinsics(a.intrinsics);
     const TumSequence sequence(a.sequence, so);
     if (!a.resume.empty()) {
         a.options.resume = true;
@@ -168,7 +153,7 @@ int run_scan(ScanArgs& a) {
         std::printf(
             "accuracy    no groundtruth.txt; score the poses against the depth with\n"
             "            vscan eval --sequence %s --est %s/trajectory.txt%s\n",
-            a.sequence.c_str(), a.output.c_str(), camera_args(a).c_str());
+            a.sequence.c_str(), a.output.c_str(), a.cam.command_line().c_str());
     }
     std::printf("outputs     %s/{trajectory.txt, mesh.ply, mesh.glb, %s, report.json}\n",
                 a.output.c_str(),
@@ -202,14 +187,7 @@ Command add_scan_command(CLI::App& app) {
                                  "Output directory (created when missing; an earlier run's "
                                  "results there are replaced)")
                        ->capture_default_str();
-    c->add_option("--intrinsics", a->intrinsics, "fx,fy,cx,cy[,width,height] (overrides --camera)");
-    c->add_option("--camera", a->camera,
-                  "Camera preset: " + camera_preset_names() +
-                      " (default: detected from the directory name, else tum-fr1)");
-    c->add_option("--depth-scale", a->depth_scale,
-                  "Depth units per metre (TUM 5000, 7-Scenes 1000)")
-        ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+    add_camera_options(c, a->cam);
     c->add_option("--voxel", a->config.volume.voxel_size, "Voxel size, metres")
         ->capture_default_str()
         ->check(CLI::Range(0.001, 0.5));
