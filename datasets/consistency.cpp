@@ -21,11 +21,11 @@ double median(std::vector<float>& v) {
     return 0.5 * (double(lower) + double(v[m]));
 }
 
-/// |Δz| of the pixels of `dj` reprojected into frame i by T_ij = T_wi⁻¹ T_wj; `used` counts
-/// the valid pixels of dj looked at.
-ConsistencyPair compare(const DepthImage& di, const DepthImage& dj, const Eigen::Isometry3f& T_ij,
-                        const Intrinsics& K, const ConsistencyConfig& cfg, size_t& used) {
-    ConsistencyPair pair;
+/// Scores `pair` (its compared, median, within_1cm): |Δz| of the pixels of `dj` reprojected
+/// into frame i by T_ij = T_wi⁻¹ T_wj. `used` counts the valid pixels of dj looked at.
+void compare(const DepthImage& di, const DepthImage& dj, const Eigen::Isometry3f& T_ij,
+             const Intrinsics& K, const ConsistencyConfig& cfg, ConsistencyPair& pair,
+             size_t& used) {
     std::vector<float> dz;
     used = 0;
     const float max_depth = float(cfg.max_depth), overlap = float(cfg.overlap);
@@ -50,12 +50,11 @@ ConsistencyPair compare(const DepthImage& di, const DepthImage& dj, const Eigen:
         }
     }
     pair.compared = dz.size();
-    if (dz.empty()) return pair;
+    if (dz.empty()) return;
     size_t close = 0;
     for (float e : dz) close += e < 0.01f;
     pair.within_1cm = double(close) / double(dz.size());
     pair.median = median(dz);
-    return pair;
 }
 
 }  // namespace
@@ -117,11 +116,7 @@ ConsistencyResult depth_consistency(const std::function<DepthImage(size_t)>& dep
             const size_t k = order[b];
             ConsistencyPair& p = candidates[k];
             const Eigen::Isometry3f T_ij = (poses[p.i]->inverse() * *poses[p.j]).cast<float>();
-            const ConsistencyPair r =
-                compare(images.at(p.i), images.at(p.j), T_ij, K, cfg, used[k]);
-            p.compared = r.compared;
-            p.median = r.median;
-            p.within_1cm = r.within_1cm;
+            compare(images.at(p.i), images.at(p.j), T_ij, K, cfg, p, used[k]);
         });
     }
     for (size_t k = 0; k < candidates.size(); ++k) {

@@ -117,13 +117,11 @@ RangeTiles project_leaves(const tsdf::Volume& volume, const Intrinsics& K,
             if (!project_sphere(T_cw * (centre_index * vs), radius, K, tw, th, cfg, span)) {
                 continue;
             }
-            const int tx0 = span.tx0, tx1 = span.tx1, ty0 = span.ty0, ty1 = span.ty1;
-            const float z_lo = span.z_lo, z_hi = span.z_hi;
-            for (int ty = ty0; ty <= ty1; ++ty) {
-                for (int tx = tx0; tx <= tx1; ++tx) {
+            for (int ty = span.ty0; ty <= span.ty1; ++ty) {
+                for (int tx = span.tx0; tx <= span.tx1; ++tx) {
                     const size_t k = size_t(ty) * tw + tx;
-                    tiles.near[k] = std::min(tiles.near[k], z_lo);
-                    tiles.far[k] = std::max(tiles.far[k], z_hi);
+                    tiles.near[k] = std::min(tiles.near[k], span.z_lo);
+                    tiles.far[k] = std::max(tiles.far[k], span.z_hi);
                 }
             }
         }
