@@ -52,6 +52,7 @@ add_subdirectory(tsdf)
 add_subdirectory(raycast)
 add_subdirectory(datasets)
 add_subdirectory(scanner)
+add_subdirectory(trackers)
 add_subdirectory(tools)
 
 if(VSCAN_BUILD_TESTS)

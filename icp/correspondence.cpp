@@ -65,6 +65,7 @@ bool KdTreeSearch::find(const Eigen::Vector3f& query, float max_distance_sq, Mat
     match.point = impl_->cloud.points[index];
     if (impl_->cloud.has_normals()) match.normal = impl_->cloud.normals[index];
     match.distance_sq = d2;
+    match.index = int(index);
     return true;
 }
 

@@ -16,12 +16,17 @@
 
 namespace vscan::icp {
 
-/// A match: target point, its unit normal (NaN when the target has none) and the squared
-/// distance from the query.
+/// A match: target point, its unit normal (NaN when the target has none), the squared
+/// distance from the query, and where on the target it lies: the target point's index (a
+/// point set) or the triangle and the barycentric coordinates of the point in it (a mesh;
+/// index is then the triangle's vertex nearest to the point), -1 where unknown.
 struct Match {
     Eigen::Vector3f point = Eigen::Vector3f::Zero();
     Eigen::Vector3f normal = Eigen::Vector3f::Constant(NAN);
     float distance_sq = 0;
+    int index = -1;
+    int face = -1;
+    Eigen::Vector3f barycentric = Eigen::Vector3f::Constant(NAN);
 };
 
 class CorrespondenceSearch {

@@ -18,6 +18,10 @@ enum class KernelType {
     Tukey,  ///< biweight, rho flat beyond s;            w = (1 - (r/s)^2)^2 if |r| <= s, else 0
     GemanMcClure,  ///< rho = (r^2/2) / (1 + r^2/s^2);          w = 1 / (1 + r^2/s^2)^2
     Cauchy,        ///< rho = (s^2/2) log(1 + r^2/s^2);         w = 1 / (1 + r^2/s^2)
+    /// Welsch (Leclerc): rho = (s^2/2)(1 - exp(-r^2/(2 s^2)));     w = exp(-r^2/(2 s^2)); its
+    /// weight never reaches 0 but falls faster than any power, the kernel of robust non-rigid
+    /// registration (Yao et al. 2020, "Quasi-Newton solver for robust non-rigid registration").
+    Welsch,
     /// Trimmed least squares: w = 1 if |r| <= s, else 0, with s the per-iteration threshold that
     /// keeps the best fraction of the residuals (trim_threshold below; Chetverikov et al. 2002,
     /// "The trimmed iterative closest point algorithm").
@@ -54,6 +58,10 @@ struct RobustKernel {
             case KernelType::Cauchy: {
                 const float u = r / scale;
                 return 1.0f / (1.0f + u * u);
+            }
+            case KernelType::Welsch: {
+                const float u = r / scale;
+                return std::exp(-0.5f * u * u);
             }
             case KernelType::Trimmed:
                 return std::fabs(r) <= scale ? 1.0f : 0.0f;

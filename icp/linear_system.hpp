@@ -156,37 +156,47 @@ struct Step {
     }
 };
 
-/// @brief Solves (J^T W J + lambda diag(J^T W J)) dx = -J^T W r by LDLT; lambda = 0 is
-/// Gauss-Newton.
+/// @brief Solves (H + lambda diag(H)) dx = -g by LDLT for a symmetric positive semi-definite H
+/// of any size (fixed or dynamic); lambda = 0 is Gauss-Newton. Returns false (dx zero) for an
+/// empty H; min_eigenvalue / max_eigenvalue receive H's spectrum (the smallest clamped at 0).
 ///
-/// Where the system is numerically singular (min eigenvalue <= 1e-12 x max: a plane seen alone,
-/// a corridor) LDLT would amplify rounding noise in the null directions, so the step is taken
+/// Where H is numerically singular (min eigenvalue <= 1e-12 x max: a plane seen alone, a
+/// corridor) LDLT would amplify rounding noise in the null directions, so the step is taken
 /// from the truncated eigen-decomposition instead: no motion along unobservable directions
 /// (there the damping is applied to the eigenvalues, an approximation of diag scaling).
-template <int N>
-[[nodiscard]] Step<N> solve(const LinearSystem<N>& system, double lambda = 0.0) {
-    using Matrix = Eigen::Matrix<double, N, N>;
-    Step<N> step;
-    if (system.count == 0) return step;
-    const Eigen::SelfAdjointEigenSolver<Matrix> eigen(system.JtJ);
-    step.min_eigenvalue = std::max(0.0, eigen.eigenvalues()(0));  // PSD: below 0 is rounding
-    step.max_eigenvalue = eigen.eigenvalues()(N - 1);
-    if (!(step.max_eigenvalue > 0)) return step;
+template <class Matrix, class Vector>
+bool solve_symmetric(const Matrix& H, const Vector& g, double lambda, Vector& dx,
+                     double& min_eigenvalue, double& max_eigenvalue) {
+    dx.setZero(g.size());
+    const Eigen::SelfAdjointEigenSolver<Matrix> eigen(H);
+    const Eigen::Index n = H.rows();
+    min_eigenvalue = std::max(0.0, eigen.eigenvalues()(0));  // PSD: below 0 is rounding
+    max_eigenvalue = eigen.eigenvalues()(n - 1);
+    if (!(max_eigenvalue > 0)) return false;
     constexpr double kSingular = 1e-12;
-    if (step.min_eigenvalue > kSingular * step.max_eigenvalue) {
-        Matrix A = system.JtJ;
+    if (min_eigenvalue > kSingular * max_eigenvalue) {
+        Matrix A = H;
         A.diagonal() *= 1.0 + lambda;
-        step.dx = -A.ldlt().solve(system.Jtr);
+        dx = -A.ldlt().solve(g);
     } else {
         const auto& V = eigen.eigenvectors();
-        Eigen::Matrix<double, N, 1> y = -(V.transpose() * system.Jtr);
-        for (int i = 0; i < N; ++i) {
+        Vector y = -(V.transpose() * g);
+        for (Eigen::Index i = 0; i < n; ++i) {
             const double l = eigen.eigenvalues()(i);
-            y(i) = l > kSingular * step.max_eigenvalue ? y(i) / (l * (1.0 + lambda)) : 0.0;
+            y(i) = l > kSingular * max_eigenvalue ? y(i) / (l * (1.0 + lambda)) : 0.0;
         }
-        step.dx = V * y;
+        dx = V * y;
     }
-    step.ok = step.dx.allFinite();
+    return dx.allFinite();
+}
+
+/// @brief Solves (J^T W J + lambda diag(J^T W J)) dx = -J^T W r (solve_symmetric).
+template <int N>
+[[nodiscard]] Step<N> solve(const LinearSystem<N>& system, double lambda = 0.0) {
+    Step<N> step;
+    if (system.count == 0) return step;
+    step.ok = solve_symmetric(system.JtJ, system.Jtr, lambda, step.dx, step.min_eigenvalue,
+                              step.max_eigenvalue);
     return step;
 }
 

@@ -9,177 +9,49 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
-#include "icp/linear_system.hpp"
-#include "icp/residuals.hpp"
+#include "icp/rigid_model.hpp"
 #include "icp/sparse_icp.hpp"
+#include "icp/terms.hpp"
 
 namespace vscan::icp {
-namespace {
-
-constexpr int kBlock = 128;  // source points per reduction row
-
-/// Per-iteration state, allocated once per register_icp call.
-struct Workspace {
-    std::vector<Eigen::Vector3d> moved;
-    std::vector<Match> matches;
-    std::vector<float> residual;  ///< the kernel's residual: |n . (m - q)| or |m - q|
-    std::vector<float> weight;    ///< kernel weight, 0 for no match
-    std::vector<float> scratch;   ///< residuals of the matched points (trim threshold)
-    explicit Workspace(size_t n) : moved(n), matches(n), residual(n), weight(n) {
-        scratch.reserve(n);
-    }
-};
-
-/// The weighted match cost of the moved points `moved` with fixed matches and weights.
-double match_cost(const Workspace& ws, const std::vector<Eigen::Vector3d>& moved,
-                  const IcpConfig& config) {
-    const auto body = [&](const tbb::blocked_range<size_t>& r, double sum) {
-        for (size_t i = r.begin(); i != r.end(); ++i) {
-            const float w = ws.weight[i];
-            if (w <= 0) continue;
-            const Eigen::Vector3d q = ws.matches[i].point.cast<double>();
-            double e = 0;
-            if (config.plane_weight > 0) {
-                const double rp = point_to_plane(moved[i], q, ws.matches[i].normal.cast<double>());
-                e += config.plane_weight * rp * rp;
-            }
-            if (config.point_weight > 0) e += config.point_weight * (moved[i] - q).squaredNorm();
-            sum += w * e;
-        }
-        return sum;
-    };
-    return tbb::parallel_deterministic_reduce(tbb::blocked_range<size_t>(0, moved.size(), 1024),
-                                              0.0, body, std::plus<>());
-}
-
-}  // namespace
-
-Result register_icp(const PointCloud& source, const CorrespondenceSearch& target,
-                    Parameterisation<6>& param, const IcpConfig& config) {
-    const bool plane = config.plane_weight > 0;
-    if (plane && !target.has_normals())
-        throw std::invalid_argument("register_icp: point-to-plane needs target normals");
-    Result result;
-    const size_t n = source.size();
-    if (n == 0) return result;
-    Workspace ws(n);
-    std::vector<Eigen::Vector3d> trial(n);
-    const float gate_sq = config.max_distance * config.max_distance;
-    double lambda = config.lm_lambda;
-    for (int it = 0; it < config.max_iterations; ++it) {
-        param.linearise(source.points);
-        // Data association, independent per point (deterministic for any thread count).
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 256), [&](const auto& r) {
-            for (size_t i = r.begin(); i != r.end(); ++i) {
-                const Eigen::Vector3d m = param.apply(i, source.points[i].cast<double>());
-                ws.moved[i] = m;
-                Match& match = ws.matches[i];
-                float res = -1;  // -1: no match
-                if (target.find(m.cast<float>(), gate_sq, match)) {
-                    if (!plane)
-                        res = std::sqrt(match.distance_sq);
-                    else if (match.normal.allFinite())
-                        res = float(std::fabs(point_to_plane(m, match.point.cast<double>(),
-                                                             match.normal.cast<double>())));
-                }
-                ws.residual[i] = res;
-            }
-        });
-        RobustKernel kernel = config.kernel;
-        if (kernel.type == KernelType::Trimmed) {
-            ws.scratch.clear();
-            for (size_t i = 0; i < n; ++i)
-                if (ws.residual[i] >= 0) ws.scratch.push_back(ws.residual[i]);
-            kernel.scale = trim_threshold(ws.scratch, config.trim_fraction);
-        }
-        size_t inliers = 0;
-        double sum_r2 = 0;
-        for (size_t i = 0; i < n; ++i) {
-            const float r = ws.residual[i];
-            const float w = r >= 0 ? kernel.weight(r) : 0.0f;
-            ws.weight[i] = w;
-            if (w > 0) {
-                ++inliers;
-                sum_r2 += double(r) * r;
-            }
-        }
-        result.inliers = inliers;
-        result.inlier_ratio = double(inliers) / double(n);
-        result.rmse = inliers ? std::sqrt(sum_r2 / double(inliers)) : 0.0;
-        if (inliers < 6) break;
-
-        // J^T W J and J^T W r over blocks of points, reduced deterministically.
-        const int blocks = int((n + kBlock - 1) / kBlock);
-        LinearSystem<6> system = reduce_rows<6>(
-            blocks,
-            [&](int b, LinearSystem<6>& s) {
-                const size_t end = std::min(n, size_t(b + 1) * kBlock);
-                for (size_t i = size_t(b) * kBlock; i < end; ++i) {
-                    const double w = ws.weight[i];
-                    if (w <= 0) continue;
-                    const auto J = param.jacobian(i, ws.moved[i]);
-                    const Eigen::Vector3d q = ws.matches[i].point.cast<double>();
-                    if (plane)
-                        add_point_to_plane<6>(s, ws.moved[i], q,
-                                              ws.matches[i].normal.cast<double>(), J,
-                                              config.plane_weight * w);
-                    if (config.point_weight > 0)
-                        add_point_to_point<6>(s, ws.moved[i], q, J, config.point_weight * w);
-                }
-            },
-            config.deterministic);
-        const double cost = system.cost;
-        param.add_prior(system);
-
-        Step<6> step;
-        if (config.solver == SolverType::GaussNewton) {
-            step = solve(system);
-            if (!step.ok) break;
-            param.update(step.dx);
-        } else {
-            // Levenberg-Marquardt: try the damped step against the same matches and weights.
-            const std::vector<double> saved = param.state();
-            bool accepted = false;
-            for (int retry = 0; retry < 8 && !accepted; ++retry) {
-                step = solve(system, lambda);
-                if (!step.ok) break;
-                param.update(step.dx);
-                tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const auto& r) {
-                    for (size_t i = r.begin(); i != r.end(); ++i)
-                        trial[i] = param.apply(i, source.points[i].cast<double>());
-                });
-                if (match_cost(ws, trial, config) <= cost) {
-                    accepted = true;
-                    lambda = std::max(1e-9, lambda / 3.0);
-                } else {
-                    param.set_state(saved);
-                    lambda *= 10.0;
-                }
-            }
-            if (!step.ok) break;
-            if (!accepted) {  // no damping lowers the cost: a minimum for these matches
-                result.converged = true;
-                ++result.iterations;
-                break;
-            }
-        }
-        ++result.iterations;
-        result.min_eigenvalue = step.min_eigenvalue / double(inliers);
-        result.condition = step.condition();
-        if (step.dx.head<3>().norm() < config.tolerance &&
-            step.dx.tail<3>().norm() < config.tolerance * config.max_distance) {
-            result.converged = true;
-            break;
-        }
-    }
-    return result;
-}
 
 Result register_rigid(const PointCloud& source, const CorrespondenceSearch& target,
                       const Eigen::Isometry3d& T_target_source, const IcpConfig& config) {
-    RigidParameterisation rigid(T_target_source);
-    Result result = register_icp(source, target, rigid, config);
-    result.transform = rigid.transform();
+    Result result;
+    result.transform = T_target_source;
+    if (source.empty()) return result;
+    DataTermConfig data;
+    data.point_weight = config.point_weight;
+    data.plane_weight = config.plane_weight;
+    data.kernel = config.kernel;
+    data.trim_fraction = config.trim_fraction;
+    data.max_distance = config.max_distance;
+    PointToTargetTerm match(target, data);
+    DampingTerm damping(config.damping);
+    std::vector<Term*> terms = {&match};
+    if (config.damping > 0) terms.push_back(&damping);
+
+    RigidModel model(source.points, T_target_source, config.max_distance);
+    SolverConfig solver;
+    solver.solver = config.solver;
+    solver.max_iterations = config.max_iterations;
+    solver.lambda = config.lm_lambda;
+    solver.tolerance = config.tolerance;
+    solver.storage = Storage::Dense;
+    // Six matches at least: fewer cannot fix a pose.
+    const size_t rows = (config.plane_weight > 0 ? 1 : 0) + (config.point_weight > 0 ? 3 : 0);
+    solver.min_residuals = 6 * std::max<size_t>(1, rows);
+    const SolverReport report = minimise(model, terms, solver);
+
+    const TermReport& m = report.terms.front();
+    result.transform = model.transform();
+    result.converged = report.converged;
+    result.iterations = report.iterations;
+    result.inliers = m.inliers;
+    result.inlier_ratio = double(m.inliers) / double(source.size());
+    result.rmse = m.rmse;
+    result.min_eigenvalue = m.inliers ? report.min_eigenvalue / double(m.inliers) : 0.0;
+    result.condition = report.condition;
     return result;
 }
 
@@ -295,7 +167,6 @@ Result align(const PointCloud& source_in, const PointCloud& target_in,
             c.max_distance = float(level.max_distance * D);
             c.max_iterations = iters;
             c.solver = config.solver;
-            c.deterministic = config.deterministic;
             c.tolerance = config.tolerance;
             return register_rigid(src, tree, T0, c);
         };

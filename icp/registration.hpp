@@ -1,20 +1,18 @@
 #pragma once
-/// @brief Registration of a point set to a target behind CorrespondenceSearch: IRLS with robust
-/// kernels, Gauss-Newton or Levenberg-Marquardt, through a Parameterisation; and the
-/// coarse-to-fine rigid pipeline behind `vscan align`.
+/// @brief Rigid registration of a point set to a target behind CorrespondenceSearch on the core
+/// solver (icp/solver.hpp: a RigidModel and a PointToTargetTerm, IRLS with robust kernels,
+/// Gauss-Newton or Levenberg-Marquardt); and the coarse-to-fine pipeline behind `vscan align`.
 #include <vector>
 
 #include <Eigen/Geometry>
 
 #include "icp/correspondence.hpp"
 #include "icp/kernels.hpp"
-#include "icp/parameterisation.hpp"
 #include "icp/point_cloud.hpp"
 #include "icp/result.hpp"
+#include "icp/solver.hpp"
 
 namespace vscan::icp {
-
-enum class SolverType { GaussNewton, LevenbergMarquardt };
 
 /// One ICP run at one resolution.
 struct IcpConfig {
@@ -28,24 +26,18 @@ struct IcpConfig {
     /// Stop when the step is below this: |omega| (rad) and |v| / max_distance.
     double tolerance = 1e-4;
     SolverType solver = SolverType::GaussNewton;
-    double lm_lambda = 1e-4;    ///< initial Levenberg-Marquardt damping (relative, diag scaling)
-    bool deterministic = true;  ///< bitwise-identical result for any thread count
+    double lm_lambda = 1e-4;  ///< initial Levenberg-Marquardt damping (relative, diag scaling)
+    /// A DampingTerm (E = damping |dx|^2) beside the data term; 0 adds none.
+    double damping = 0.0;
 };
 
-/// @brief Minimises E = E_match + E_prior over `param`: each iteration moves the source,
-/// finds matches within max_distance, weights them by the kernel (Trimmed: its threshold is
-/// recomputed from the iteration's residuals), reduces JᵀWJ and JᵀWr in parallel (TBB,
-/// icp/linear_system.hpp reduce_rows), adds param.add_prior, solves and updates.
-/// Levenberg-Marquardt evaluates the weighted cost at the trial step with the same matches and
-/// weights, accepts it if lower (lambda / 3) or undoes it (lambda x 10, up to 8 retries).
-/// The Result (transform = identity here: the parameterisation holds the estimate) reports the
-/// last linearisation. Throws std::invalid_argument if point-to-plane is asked of a target
-/// without normals.
-[[nodiscard]] Result register_icp(const PointCloud& source, const CorrespondenceSearch& target,
-                                  Parameterisation<6>& param, const IcpConfig& config);
-
-/// @brief register_icp with a RigidParameterisation starting at `T_target_source`; the
-/// Result's transform takes source into target.
+/// @brief ICP from `T_target_source`: each iteration moves the source, finds matches within
+/// max_distance, weights them by the kernel (Trimmed: its threshold recomputed from the
+/// iteration's residuals) and takes one step of the core solver (minimise), which reduces the
+/// normal equations deterministically (the same result for any thread count). The Result's
+/// transform takes source into target; inliers, RMSE and conditioning are those of the last
+/// linearisation. Throws std::invalid_argument if point-to-plane is asked of a target without
+/// normals.
 [[nodiscard]] Result register_rigid(const PointCloud& source, const CorrespondenceSearch& target,
                                     const Eigen::Isometry3d& T_target_source,
                                     const IcpConfig& config);
@@ -73,7 +65,6 @@ struct AlignConfig {
     std::vector<AlignLevel> levels = default_schedule();
     int max_iterations = 0;  ///< > 0 replaces every level's iteration count
     SolverType solver = SolverType::GaussNewton;
-    bool deterministic = true;
     int normal_neighbours = 12;  ///< k of PCA normals where the clouds have none
     double tolerance = 1e-4;     ///< IcpConfig::tolerance of every level
     /// Multi-start on the first level: besides T_init, rotations by start_angle_deg about the

@@ -20,6 +20,17 @@ inline Eigen::Matrix3d skew(const Eigen::Vector3d& a) {
     return S;
 }
 
+/// @brief The Jacobian of a point moved by a left update about `pivot`,
+/// d(exp_se3_about(xi, c) p)/d(xi) at xi = 0 for the moved point p: [ -[p - c]x | I ]. Its
+/// point-to-plane row is n^T J = [ ((p - c) x n)^T, n^T ].
+inline Eigen::Matrix<double, 3, 6> rigid_point_jacobian(const Eigen::Vector3d& p,
+                                                        const Eigen::Vector3d& pivot) {
+    Eigen::Matrix<double, 3, 6> J;
+    J.leftCols<3>() = -skew(p - pivot);
+    J.rightCols<3>().setIdentity();
+    return J;
+}
+
 /// @brief Rodrigues' formula: R = I + (sin t / t) W + ((1 - cos t) / t^2) W^2, W = skew(omega),
 /// t = |omega|; Taylor series below t = 1e-4 where the quotients lose precision.
 inline Eigen::Matrix3d exp_so3(const Eigen::Vector3d& omega) {

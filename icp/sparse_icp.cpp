@@ -45,9 +45,8 @@ Eigen::Isometry3d fit_rigid_plane(const Matrix3X& X, const Matrix3X& Q, const Ma
     LinearSystem<6> s;
     for (Eigen::Index i = 0; i < X.cols(); ++i) {
         const Eigen::Vector3d x = X.col(i), n = N.col(i);
-        Eigen::Matrix<double, 6, 1> J;
-        J << (x - c).cross(n), n;
-        s.add(J, n.dot(x - Eigen::Vector3d(Q.col(i))) - U(i), 1.0);
+        s.add(rigid_point_jacobian(x, c).transpose() * n,
+              n.dot(x - Eigen::Vector3d(Q.col(i))) - U(i), 1.0);
     }
     const Step<6> step = solve(s);
     return step.ok ? exp_se3_about(step.dx, c) : Eigen::Isometry3d::Identity();
@@ -181,14 +180,10 @@ Result sparse_icp(const PointCloud& source, const CorrespondenceSearch& target,
             if (plane) {
                 const double r = point_to_plane(m, q, nrm);
                 sum_r2 += r * r;
-                Eigen::Matrix<double, 6, 1> J;
-                J << (m - c).cross(nrm), nrm;
-                system.add(J, r, 1.0);
+                system.add(rigid_point_jacobian(m, c).transpose() * nrm, r, 1.0);
             } else {
                 sum_r2 += (m - q).squaredNorm();
-                Eigen::Matrix<double, 3, 6> J;
-                J << -skew(m - c), Eigen::Matrix3d::Identity();
-                add_point_to_point<6>(system, m, q, J, 1.0);
+                add_point_to_point<6>(system, m, q, rigid_point_jacobian(m, c), 1.0);
             }
         }
         result.inliers = inliers;

@@ -144,7 +144,7 @@ int add_accessor(tinygltf::Model& model, int view, int component, int type, size
     return int(model.accessors.size()) - 1;
 }
 
-std::string encode_glb(const TriMesh& mesh, const std::string& path) {
+tinygltf::Model gltf_model(const TriMesh& mesh, const std::string& path) {
     FlatMesh flat = flatten(mesh);
     const size_t n = flat.vertex_count();
     for (float v : flat.positions) {
@@ -223,13 +223,21 @@ std::string encode_glb(const TriMesh& mesh, const std::string& path) {
         model.scenes.push_back(scene);
         model.defaultScene = 0;
     }
+    return model;
+}
 
+std::string serialise_glb(tinygltf::Model& model, const std::string& path) {
     std::ostringstream stream;
     tinygltf::TinyGLTF writer;
     if (!writer.WriteGltfSceneToStream(&model, stream, false, true)) {
         throw std::runtime_error("cannot encode glTF for '" + path + "'");
     }
     return stream.str();
+}
+
+std::string encode_glb(const TriMesh& mesh, const std::string& path) {
+    tinygltf::Model model = gltf_model(mesh, path);
+    return serialise_glb(model, path);
 }
 
 /// Reads accessor element `i` as floats (normalised integers mapped to [0, 1]).
@@ -631,6 +639,83 @@ void write_ply(const std::string& path, const TriMesh& mesh) {
         for (int k = 0; k < 3; ++k) put_le(out, int32_t(flat.indices[3 * t + k]));
     }
     write_file_atomically(path, out);
+}
+
+void write_glb_animation(const std::string& path, const TriMesh& mesh,
+                         const std::vector<std::vector<Eigen::Vector3f>>& frames,
+                         const std::vector<double>& times) {
+    if (frames.size() != times.size())
+        throw std::invalid_argument("cannot write '" + path +
+                                    "': " + std::to_string(frames.size()) + " frames but " +
+                                    std::to_string(times.size()) + " times");
+    for (size_t k = 1; k < times.size(); ++k)
+        if (!(times[k] > times[k - 1]))
+            throw std::invalid_argument("cannot write '" + path + "': frame times must increase");
+    if (mesh.n_faces() == 0 || frames.empty()) {
+        write_glb(path, mesh);
+        return;
+    }
+    tinygltf::Model model = gltf_model(mesh, path);
+    const size_t n = mesh.n_vertices(), K = frames.size();
+    // flatten() emits the vertices in index order (faces index them), so a target's deltas are
+    // in vertex order too.
+    std::vector<unsigned char>& buffer = model.buffers.front().data;
+    tinygltf::Primitive& primitive = model.meshes.front().primitives.front();
+    for (size_t k = 0; k < K; ++k) {
+        if (frames[k].size() != n)
+            throw std::invalid_argument("cannot write '" + path + "': frame " + std::to_string(k) +
+                                        " has " + std::to_string(frames[k].size()) +
+                                        " vertices, the mesh " + std::to_string(n));
+        std::vector<float> delta(3 * n);
+        std::vector<double> lo(3, std::numeric_limits<double>::infinity()), hi(3, -lo[0]);
+        for (auto v : mesh.vertices()) {
+            const size_t i = size_t(v.idx());
+            const auto& p = mesh.point(v);
+            for (int c = 0; c < 3; ++c) {
+                const float d = frames[k][i][c] - p[c];
+                if (!std::isfinite(d))
+                    throw std::invalid_argument("cannot write '" + path + "': frame " +
+                                                std::to_string(k) + " has non-finite positions");
+                delta[3 * i + size_t(c)] = d;
+                lo[size_t(c)] = std::min(lo[size_t(c)], double(d));
+                hi[size_t(c)] = std::max(hi[size_t(c)], double(d));
+            }
+        }
+        const int view =
+            add_view(model, buffer, delta.data(), 4 * delta.size(), TINYGLTF_TARGET_ARRAY_BUFFER);
+        const int acc =
+            add_accessor(model, view, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, n);
+        model.accessors[size_t(acc)].minValues = lo;
+        model.accessors[size_t(acc)].maxValues = hi;
+        primitive.targets.push_back({{"POSITION", acc}});
+    }
+    model.meshes.front().weights.assign(K, 0.0);
+    // One key per frame; at key k target k has weight 1 and the others 0 (linear in between).
+    std::vector<float> input(times.begin(), times.end()), output(K * K, 0.0f);
+    for (size_t k = 0; k < K; ++k) output[k * K + k] = 1.0f;
+    const int in_view = add_view(model, buffer, input.data(), 4 * K, 0);
+    const int in =
+        add_accessor(model, in_view, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, K);
+    model.accessors[size_t(in)].minValues = {double(input.front())};
+    model.accessors[size_t(in)].maxValues = {double(input.back())};
+    const int out_view = add_view(model, buffer, output.data(), 4 * output.size(), 0);
+    const int out =
+        add_accessor(model, out_view, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, K * K);
+    model.buffers.front().data = buffer;
+    tinygltf::Animation animation;
+    animation.name = "deformation";
+    tinygltf::AnimationSampler sampler;
+    sampler.input = in;
+    sampler.output = out;
+    sampler.interpolation = "LINEAR";
+    animation.samplers.push_back(sampler);
+    tinygltf::AnimationChannel channel;
+    channel.sampler = 0;
+    channel.target_node = 0;
+    channel.target_path = "weights";
+    animation.channels.push_back(channel);
+    model.animations.push_back(animation);
+    write_file_atomically(path, serialise_glb(model, path));
 }
 
 void write_glb(const std::string& path, const TriMesh& mesh) {

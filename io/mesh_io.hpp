@@ -2,6 +2,9 @@
 /// @brief Mesh files: binary PLY (positions, normals, colours), glTF 2.0 binary (.glb), and
 /// reading PLY / OBJ / OFF through OpenMesh. Writers are atomic.
 #include <string>
+#include <vector>
+
+#include <Eigen/Core>
 
 #include "io/mesh.hpp"
 
@@ -12,6 +15,13 @@ void write_ply(const std::string& path, const TriMesh& mesh);
 /// passes the Khronos glTF-Validator without errors or warnings. A mesh with no faces is written
 /// as POINTS.
 void write_glb(const std::string& path, const TriMesh& mesh);
+/// write_glb plus one morph target per frame (the frame's vertex positions, in `mesh`'s vertex
+/// order, as displacements from `mesh`) and an animation "deformation" that blends from target
+/// to target at `times` (seconds, increasing): plays in glTF viewers. Throws
+/// std::invalid_argument naming the file on a frame of another vertex count or bad times.
+void write_glb_animation(const std::string& path, const TriMesh& mesh,
+                         const std::vector<std::vector<Eigen::Vector3f>>& frames,
+                         const std::vector<double>& times);
 /// Picks the writer from the extension (.ply, .glb, .obj, .off); throws on an unknown one.
 void write_mesh(const std::string& path, const TriMesh& mesh);
 

@@ -7,12 +7,17 @@ MeshCorrespondence::MeshCorrespondence(const MeshScene& scene) : scene_(&scene) 
     const TriMesh& mesh = scene.mesh();
     face_normals_.reserve(mesh.n_faces());
     for (auto f : mesh.faces()) {
-        Eigen::Vector3f p[3];
+        Eigen::Vector3f p[3] = {Eigen::Vector3f::Zero(), Eigen::Vector3f::Zero(),
+                                Eigen::Vector3f::Zero()};
+        Eigen::Vector3i idx = Eigen::Vector3i::Constant(-1);
         int k = 0;
         for (auto v : mesh.fv_range(f)) {
+            if (k == 3) break;
             const auto& q = mesh.point(v);
+            idx[k] = v.idx();
             p[k++] = {q[0], q[1], q[2]};
         }
+        face_vertices_.push_back(idx);
         const Eigen::Vector3f n = (p[1] - p[0]).cross(p[2] - p[0]);
         const float len = n.norm();
         face_normals_.push_back(len > 0 ? Eigen::Vector3f(n / len)
@@ -30,6 +35,28 @@ bool MeshCorrespondence::find(const Eigen::Vector3f& query, float max_distance_s
     match.normal = size_t(face) < face_normals_.size() ? face_normals_[size_t(face)]
                                                        : Eigen::Vector3f::Constant(NAN);
     match.distance_sq = d * d;
+    match.face = face;
+    match.index = -1;
+    match.barycentric = Eigen::Vector3f::Constant(NAN);
+    if (size_t(face) < face_vertices_.size() && face_vertices_[size_t(face)].minCoeff() >= 0) {
+        const TriMesh& mesh = scene_->mesh();
+        Eigen::Vector3f p[3];
+        for (int k = 0; k < 3; ++k) {
+            const auto& q = mesh.point(TriMesh::VertexHandle(face_vertices_[size_t(face)][k]));
+            p[k] = {q[0], q[1], q[2]};
+        }
+        // Barycentric coordinates by areas (Ericson 2005, sec. 3.4), on the closest point.
+        const Eigen::Vector3f e0 = p[1] - p[0], e1 = p[2] - p[0], e2 = closest - p[0];
+        const float d00 = e0.dot(e0), d01 = e0.dot(e1), d11 = e1.dot(e1);
+        const float d20 = e2.dot(e0), d21 = e2.dot(e1), den = d00 * d11 - d01 * d01;
+        if (den > 0) {
+            const float b1 = (d11 * d20 - d01 * d21) / den, b2 = (d00 * d21 - d01 * d20) / den;
+            match.barycentric = {1.0f - b1 - b2, b1, b2};
+            int corner = 0;
+            match.barycentric.maxCoeff(&corner);
+            match.index = face_vertices_[size_t(face)][corner];
+        }
+    }
     return true;
 }
 

@@ -8,7 +8,8 @@
 namespace vscan::raycast {
 
 /// @brief Matches a query to the closest point of `scene`'s mesh (exact, any point on any
-/// triangle, not just vertices), with that triangle's unit geometric normal. The scene must
+/// triangle, not just vertices), with that triangle's unit geometric normal, its face index,
+/// the point's barycentric coordinates in it and its nearest corner's vertex index. The scene must
 /// outlive the search. Thread-safe (MeshScene::closest_point is).
 class MeshCorrespondence final : public icp::CorrespondenceSearch {
   public:
@@ -19,7 +20,8 @@ class MeshCorrespondence final : public icp::CorrespondenceSearch {
 
   private:
     const MeshScene* scene_;
-    std::vector<Eigen::Vector3f> face_normals_;  ///< unit, per face index
+    std::vector<Eigen::Vector3f> face_normals_;   ///< unit, per face index
+    std::vector<Eigen::Vector3i> face_vertices_;  ///< vertex indices, per face index
 };
 
 }  // namespace vscan::raycast

@@ -306,11 +306,11 @@ TEST_F(BlobTest, PriorRowsJoinTheSystem) {
     c.max_iterations = 1;
     c.max_distance = 1.0f;
     c.kernel.type = KernelType::L2;
-    RigidParameterisation free_rigid, damped(Eigen::Isometry3d::Identity(), 1e5);
-    (void)register_icp(source, tree, free_rigid, c);
-    (void)register_icp(source, tree, damped, c);
-    const double free_angle = Eigen::AngleAxisd(free_rigid.transform().linear()).angle();
-    const double damped_angle = Eigen::AngleAxisd(damped.transform().linear()).angle();
+    const Result free_rigid = register_rigid(source, tree, Eigen::Isometry3d::Identity(), c);
+    c.damping = 1e5;
+    const Result damped = register_rigid(source, tree, Eigen::Isometry3d::Identity(), c);
+    const double free_angle = Eigen::AngleAxisd(free_rigid.transform.linear()).angle();
+    const double damped_angle = Eigen::AngleAxisd(damped.transform.linear()).angle();
     EXPECT_GT(free_angle, 0.05);
     EXPECT_LT(damped_angle, 0.8 * free_angle);
 }

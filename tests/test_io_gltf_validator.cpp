@@ -107,3 +107,28 @@ TEST(GltfValidator, EmptyMeshHasNoErrorsOrWarnings) {
     write_glb(dir.file("empty.glb"), TriMesh());
     expect_clean(dir.file("empty.glb"));
 }
+
+TEST(GltfValidator, MorphTargetAnimationHasNoErrorsOrWarnings) {
+    if (!have_validator())
+        GTEST_SKIP() << "node or " << kModules / "gltf-validator"
+                     << " missing";
+    TempDir dir("gltf_validator_animation");
+    const TriMesh mesh = colored_grid(6);
+    std::vector<std::vector<Eigen::Vector3f>> frames;
+    for (int k = 0; k < 4; ++k) {
+        std::vector<Eigen::Vector3f> v;
+        for (auto vh : mesh.vertices()) {
+            const auto& p = mesh.point(vh);
+            v.emplace_back(p[0], p[1], p[2] + 0.1f * float(k) * p[0]);
+        }
+        frames.push_back(v);
+    }
+    write_glb_animation(dir.file("anim.glb"), mesh, frames, {0.0, 0.1, 0.2, 0.3});
+    expect_clean(dir.file("anim.glb"));
+    // The morph targets are read back as the frames' displacements.
+    const nlohmann::json report = validate(dir.file("anim.glb"));
+    EXPECT_EQ(report["info"]["animationCount"], 1) << report.dump(2);
+    EXPECT_THROW(write_glb_animation(dir.file("bad.glb"), mesh, frames, {0.0, 0.1, 0.1, 0.3}),
+                 std::invalid_argument);
+    EXPECT_FALSE(fs::exists(dir.file("bad.glb")));
+}

@@ -23,5 +23,7 @@ Command add_eval_command(CLI::App& app);
 Command add_bench_command(CLI::App& app);
 Command add_flow_command(CLI::App& app);
 Command add_align_command(CLI::App& app);
+Command add_deform_command(CLI::App& app);
+Command add_deform_bench_command(CLI::App& app);
 
 }  // namespace vscan::cli

@@ -1,0 +1,2 @@
+# One library per tracker, each on the registration core (icp/).
+add_subdirectory(deform)

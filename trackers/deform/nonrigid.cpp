@@ -1,0 +1,208 @@
+#include "trackers/deform/nonrigid.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "icp/correspondence.hpp"
+#include "icp/solver.hpp"
+#include "icp/terms.hpp"
+#include "raycast/mesh_correspondence.hpp"
+#include "raycast/mesh_raycast.hpp"
+
+namespace vscan::deform {
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+/// s0 (s1 / s0)^(k / (n - 1)): from s0 at the first stage to s1 at the last.
+double geometric(double s0, double s1, int k, int n) {
+    if (n <= 1 || !(s0 > 0) || !(s1 > 0)) return s1;
+    return s0 * std::pow(s1 / s0, double(k) / double(n - 1));
+}
+
+}  // namespace
+
+void mesh_vertices(const TriMesh& mesh, std::vector<Eigen::Vector3d>& vertices,
+                   std::vector<Eigen::Vector3d>& normals) {
+    vertices.assign(mesh.n_vertices(), Eigen::Vector3d::Zero());
+    for (auto v : mesh.vertices()) {
+        const auto& p = mesh.point(v);
+        vertices[size_t(v.idx())] = {p[0], p[1], p[2]};
+    }
+    normals.clear();
+    if (mesh.n_faces() == 0) return;
+    normals.assign(mesh.n_vertices(), Eigen::Vector3d::Zero());
+    for (auto f : mesh.faces()) {
+        int idx[3], k = 0;
+        for (auto v : mesh.fv_range(f)) {
+            if (k < 3) idx[k] = v.idx();
+            ++k;
+        }
+        if (k != 3) continue;
+        const Eigen::Vector3d& a = vertices[size_t(idx[0])];
+        const Eigen::Vector3d n =
+            (vertices[size_t(idx[1])] - a).cross(vertices[size_t(idx[2])] - a);
+        for (int i : idx) normals[size_t(i)] += n;  // |n| = twice the area: area weighting
+    }
+    for (auto& n : normals) {
+        const double len = n.norm();
+        n = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Constant(NAN);
+    }
+}
+
+Target make_target(const TriMesh& mesh) {
+    if (mesh.n_vertices() == 0) throw std::invalid_argument("the target has no vertices");
+    std::vector<Eigen::Vector3d> v, n;
+    mesh_vertices(mesh, v, n);
+    Target t;
+    for (size_t i = 0; i < v.size(); ++i) {
+        t.cloud.points.push_back(v[i].cast<float>());
+        if (!n.empty())
+            t.cloud.normals.push_back(n[i].allFinite() ? n[i].cast<float>()
+                                                       : Eigen::Vector3f(0, 0, 1));
+    }
+    if (mesh.n_faces() > 0)
+        t.mesh = std::make_shared<const TriMesh>(mesh);
+    else
+        icp::estimate_normals(t.cloud);
+    return t;
+}
+
+Target make_target(icp::PointCloud cloud) {
+    if (cloud.empty()) throw std::invalid_argument("the target has no points");
+    Target t;
+    t.cloud = std::move(cloud);
+    if (!icp::normals_usable(t.cloud)) icp::estimate_normals(t.cloud);
+    return t;
+}
+
+NonRigidRegistration::NonRigidRegistration(const TriMesh& source, const NonRigidConfig& config)
+    : config_(config) {
+    if (source.n_vertices() == 0) throw std::invalid_argument("the source has no vertices");
+    std::vector<Eigen::Vector3d> v, n;
+    mesh_vertices(source, v, n);
+    icp::PointCloud cloud;
+    for (const auto& p : v) cloud.points.push_back(p.cast<float>());
+    diagonal_ = icp::bounding_diagonal(cloud);
+    if (!(diagonal_ > 0)) throw std::invalid_argument("the source has zero extent");
+    if (n.empty()) {  // a point cloud: PCA normals
+        icp::estimate_normals(cloud);
+        for (const auto& m : cloud.normals) n.push_back(m.cast<double>());
+    }
+    for (auto& m : n)
+        if (!m.allFinite()) m = Eigen::Vector3d(0, 0, 1);  // isolated vertex
+    model_ = std::make_unique<DeformationModel>(build_graph(source, config.graph), std::move(v),
+                                                std::move(n));
+}
+
+NonRigidRegistration::~NonRigidRegistration() = default;
+
+const DeformationModel& NonRigidRegistration::model() const { return *model_; }
+
+NonRigidResult NonRigidRegistration::register_to(const Target& target,
+                                                 const std::vector<Landmark>& landmarks,
+                                                 const Progress& progress) {
+    const auto t0 = std::chrono::steady_clock::now();
+    DeformationModel& model = *model_;
+    const size_t nv = model.size();
+    for (const auto& l : landmarks)
+        if (l.source_vertex < 0 || size_t(l.source_vertex) >= nv)
+            throw std::out_of_range("landmark names source vertex " +
+                                    std::to_string(l.source_vertex) + ", the source has " +
+                                    std::to_string(nv));
+    if (target.cloud.empty()) throw std::invalid_argument("the target has no points");
+
+    // The target search: closest points on the triangles of a mesh, else of the points.
+    std::unique_ptr<raycast::MeshScene> scene;
+    std::unique_ptr<icp::CorrespondenceSearch> search;
+    if (config_.closest_on_faces && target.mesh && target.mesh->n_faces() > 0) {
+        scene = std::make_unique<raycast::MeshScene>(*target.mesh);
+        search = std::make_unique<raycast::MeshCorrespondence>(*scene);
+    } else {
+        search = std::make_unique<icp::KdTreeSearch>(target.cloud);
+    }
+
+    const double D = diagonal_;
+    icp::DataTermConfig data;
+    data.plane_weight = config_.plane_weight;
+    data.point_weight = config_.point_weight;
+    data.kernel.type = config_.kernel;
+    data.max_normal_angle_deg = config_.max_normal_angle_deg;
+    data.max_distance = float(config_.max_distance_start * D);
+    data.kernel.scale = float(config_.kernel_scale_start * D);
+    icp::PointToTargetTerm data_term(*search, data, 1.0 / double(nv));
+    GraphSmoothnessTerm smooth(model, 0.0);
+    std::vector<icp::LandmarkTerm::Pair> pairs;
+    for (const auto& l : landmarks) pairs.push_back({size_t(l.source_vertex), l.target});
+    icp::LandmarkTerm landmark_term(
+        pairs, pairs.empty() ? 0.0 : config_.landmark_weight / double(pairs.size()));
+    std::vector<icp::Term*> terms = {&data_term, &smooth};
+    if (!pairs.empty()) terms.push_back(&landmark_term);
+
+    data_term.update(model);
+    if (data_term.report(model).inliers == 0 && pairs.empty())
+        throw std::runtime_error("no source vertex has a target point within " +
+                                 std::to_string(data.max_distance) + " (" +
+                                 std::to_string(config_.max_distance_start) +
+                                 " of the source's diagonal): the shapes do not overlap");
+
+    const size_t edge_rows = std::max<size_t>(1, 2 * model.graph().edges.size());
+    NonRigidResult result;
+    const int stages = std::max(1, config_.stages);
+    for (int s = 0; s < stages; ++s) {
+        const auto ts = std::chrono::steady_clock::now();
+        const double stiffness =
+            geometric(config_.stiffness_start, config_.stiffness_end, s, stages);
+        smooth.set_weight(stiffness / double(edge_rows));
+        data_term.config().max_distance =
+            float(geometric(config_.max_distance_start, config_.max_distance_end, s, stages) * D);
+        data_term.config().kernel.scale =
+            float(geometric(config_.kernel_scale_start, config_.kernel_scale_end, s, stages) * D);
+        icp::SolverConfig solver;
+        solver.solver = icp::SolverType::LevenbergMarquardt;
+        solver.max_iterations = config_.iterations;
+        solver.tolerance = config_.tolerance;
+        solver.storage = icp::Storage::Auto;
+        const icp::SolverReport report = icp::minimise(model, terms, solver);
+        StageReport st;
+        st.stiffness = stiffness;
+        st.iterations = report.iterations;
+        st.energy = report.cost;
+        for (const auto& t : report.terms) {
+            if (t.name == data_term.name()) {
+                st.data = t.cost;
+                st.rmse = t.rmse;
+                st.inlier_ratio = double(t.inliers) / double(nv);
+            } else if (t.name == smooth.name()) {
+                st.smoothness = t.cost;
+            } else if (t.name == landmark_term.name()) {
+                st.landmarks = t.cost;
+            }
+        }
+        st.seconds = seconds_since(ts);
+        result.stages.push_back(st);
+        if (progress) progress(s + 1, stages);
+    }
+
+    result.vertices = model.moved();
+    result.normals.resize(nv);
+    result.matched.assign(nv, Eigen::Vector3d::Constant(NAN));
+    result.distance.assign(nv, NAN);
+    const float gate = data_term.config().max_distance;
+    for (size_t i = 0; i < nv; ++i) {
+        result.normals[i] = model.normal(i);
+        icp::Match m;
+        if (search->find(result.vertices[i].cast<float>(), gate * gate, m)) {
+            result.matched[i] = m.point.cast<double>();
+            result.distance[i] = std::sqrt(double(m.distance_sq));
+        }
+    }
+    result.seconds = seconds_since(t0);
+    return result;
+}
+
+}  // namespace vscan::deform
