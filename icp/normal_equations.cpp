@@ -30,19 +30,23 @@ void SparsityPattern::finalise() {
 namespace {
 
 /// local(i, j) = w sum_k J(k, i) J(k, j) for j >= i, local_g = w J^T r; R rows (Dynamic: any).
+/// Each row of J is copied to a contiguous column of At, so that the upper triangle grows by
+/// unit-stride (vectorised) column updates, one rank-1 update per row.
 template <int R>
 void local_products(const Eigen::Ref<const Eigen::MatrixXd>& J,
                     const Eigen::Ref<const Eigen::VectorXd>& r, double w, Eigen::MatrixXd& local,
                     Eigen::VectorXd& local_g) {
     const Eigen::Index cols = J.cols(), rows = R == Eigen::Dynamic ? J.rows() : R;
-    for (Eigen::Index i = 0; i < cols; ++i) {
-        double gi = 0;
-        for (Eigen::Index k = 0; k < rows; ++k) gi += J(k, i) * r(k);
-        local_g(i) = w * gi;
-        for (Eigen::Index j = i; j < cols; ++j) {
-            double h = 0;
-            for (Eigen::Index k = 0; k < rows; ++k) h += J(k, i) * J(k, j);
-            local(i, j) = w * h;
+    thread_local Eigen::MatrixXd At;
+    At = w * J.transpose();  // cols x rows, each former row contiguous
+    local_g.noalias() = At * r;
+    for (Eigen::Index j = 0; j < cols; ++j) {
+        double* out = local.col(j).data();
+        for (Eigen::Index i = 0; i <= j; ++i) out[i] = 0.0;
+        for (Eigen::Index k = 0; k < rows; ++k) {
+            const double s = J(k, j);
+            const double* a = At.col(k).data();
+            for (Eigen::Index i = 0; i <= j; ++i) out[i] += s * a[i];
         }
     }
 }

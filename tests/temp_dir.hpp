@@ -3,6 +3,7 @@
 // test processes that ctest runs in parallel apart.
 #include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <iterator>
 #include <string>
@@ -19,7 +20,10 @@ struct TempDir {
         fs::remove_all(path);
         fs::create_directories(path);
     }
-    ~TempDir() { fs::remove_all(path); }
+    /// Kept for a look when VSCAN_KEEP_TEST_DIRS is set.
+    ~TempDir() {
+        if (!std::getenv("VSCAN_KEEP_TEST_DIRS")) fs::remove_all(path);
+    }
     [[nodiscard]] std::string file(const std::string& name) const { return (path / name).string(); }
     [[nodiscard]] size_t entries() const {
         return size_t(std::distance(fs::directory_iterator(path), fs::directory_iterator{}));

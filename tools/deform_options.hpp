@@ -33,6 +33,9 @@ inline void add_nonrigid_options(CLI::App* c, deform::NonRigidConfig& n) {
         ->capture_default_str();
     c->add_option("--landmark-weight", n.landmark_weight, "Weight of the landmarks term")
         ->capture_default_str();
+    c->add_option("--symmetric", n.symmetric_weight,
+                  "Weight of the target-to-model data term (0: source-to-target only)")
+        ->capture_default_str();
     c->add_option("--max-distance", n.max_distance_start,
                   "Correspondence gate of the first stage, fraction of the diagonal")
         ->capture_default_str();

@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <stdexcept>
@@ -22,6 +23,8 @@
 namespace vscan::cli {
 namespace {
 
+namespace fs = std::filesystem;
+
 struct DeformBenchArgs {
     std::string data = "../shared/data";
     std::vector<std::string> pairs;
@@ -29,7 +32,7 @@ struct DeformBenchArgs {
                                               "outliers5", "outliers50", "partial"};
     int landmarks = 20;
     bool both = false;  // also without landmarks
-    std::string markdown, json;
+    std::string markdown, json, dump;
     deform::NonRigidConfig config;
 };
 
@@ -72,11 +75,39 @@ deform::Target perturbed(const TriMesh& truth, const std::string& kind, std::vec
     if (kind.rfind("outliers", 0) == 0)
         return deform::make_target(deform::add_outliers(truth, std::stod(kind.substr(8)) / 100.0,
                                                         0.02 * D, 0.1 * D, seed));
+    if (kind == "resampled")  // as many points as vertices, drawn on the surface: no shared samples
+        return deform::make_target(deform::sample_surface(truth, truth.n_vertices(), seed));
     if (kind == "partial")
         return deform::make_target(
             deform::render_view(truth, Eigen::Vector3d(-1, -0.3, 0.2), 320, 240, 2.0, &visible));
     throw std::invalid_argument("unknown perturbation '" + kind +
                                 "' (clean, noiseS, outliersP, partial; S in edge lengths, P in %)");
+}
+
+/// The deformed source coloured by its per-vertex error: blue 0, red at 2 % of the diagonal or
+/// more.
+void dump_errors(const std::string& dir, const Pair& p, const std::string& perturbation,
+                 bool landmarks, const TriMesh& source, const TriMesh& truth,
+                 const deform::NonRigidResult& r) {
+    ensure_writable_directory(dir);
+    icp::PointCloud pts;
+    for (auto v : truth.vertices())
+        pts.points.emplace_back(truth.point(v)[0], truth.point(v)[1], truth.point(v)[2]);
+    const double D = icp::bounding_diagonal(pts);
+    TriMesh out = source;
+    out.request_vertex_colors();
+    for (auto v : out.vertices()) {
+        const Eigen::Vector3d& q = r.vertices[size_t(v.idx())];
+        const auto& g = truth.point(v);
+        const double e = (q - Eigen::Vector3d(g[0], g[1], g[2])).norm() / D;
+        const double t = std::min(1.0, e / 0.02);
+        out.set_point(v, {float(q.x()), float(q.y()), float(q.z())});
+        out.set_color(v, {uint8_t(255 * t), uint8_t(80 * (1 - t)), uint8_t(255 * (1 - t))});
+    }
+    std::string stem = p.set + "_" + fs::path(p.source).stem().string() + "_" +
+                       fs::path(p.target).stem().string() + "_" + perturbation +
+                       (landmarks ? "_lm" : "");
+    write_mesh((fs::path(dir) / (stem + ".ply")).string(), out);
 }
 
 int run_deform_bench(const DeformBenchArgs& a) {
@@ -107,7 +138,9 @@ int run_deform_bench(const DeformBenchArgs& a) {
         const std::vector<int> lm_vertices = deform::farthest_points(source, a.landmarks);
         for (size_t k = 0; k < a.perturbations.size(); ++k) {
             std::vector<int> visible;
-            const deform::Target target = perturbed(truth, a.perturbations[k], visible, 1234 + k);
+            const deform::Target target =
+                perturbed(truth, a.perturbations[k], visible,
+                          std::hash<std::string>{}(a.perturbations[k]) % 100000);
             for (int with_lm = a.both ? 0 : 1; with_lm <= 1; ++with_lm) {
                 std::vector<deform::Landmark> lms;
                 if (with_lm)
@@ -123,6 +156,8 @@ int run_deform_bench(const DeformBenchArgs& a) {
                 const deform::VertexError e = deform::vertex_error(r.vertices, truth);
                 const deform::VertexError ev = deform::vertex_error(r.vertices, truth, visible);
                 const std::string name = p.set + "/" + p.source + "->" + p.target;
+                if (!a.dump.empty())
+                    dump_errors(a.dump, p, a.perturbations[k], with_lm != 0, source, truth, r);
                 const int nlm = with_lm ? int(lms.size()) : 0;
                 std::printf("%-34s %-11s %4d %8.3f %8.3f %8.3f %8.3f %7.2f\n", name.c_str(),
                             a.perturbations[k].c_str(), nlm, e.rmse, e.median, e.max,
@@ -184,13 +219,16 @@ Command add_deform_bench_command(CLI::App& app) {
     c->add_option("--pair", a->pairs,
                   "SET/SOURCE:TARGET (repeatable; default: 4 horse and 2 crane pairs)");
     c->add_option("--perturbation", a->perturbations,
-                  "clean, noiseS (S x mean edge length), outliersP (P % displaced 2-10 % of the "
+                  "clean, resampled (points drawn on the surface, none at a vertex), noiseS (S x "
+                  "mean edge length), outliersP (P % displaced 2-10 % of the "
                   "diagonal), partial (one 320x240 depth view)")
         ->capture_default_str();
     c->add_option("--landmarks", a->landmarks, "Landmarks per pair")->capture_default_str();
     c->add_flag("--both", a->both, "Also run every case without landmarks");
     add_nonrigid_options(c, a->config);
     c->add_option("--markdown", a->markdown, "Write the table as Markdown");
+    c->add_option("--dump", a->dump,
+                  "Write each result, coloured by its per-vertex error (blue 0, red >= 2 %), here");
     c->add_option("--json", a->json, "Write the rows as JSON");
     return {c, [a] {
                 try {

@@ -140,8 +140,11 @@ NonRigidResult NonRigidRegistration::register_to(const Target& target,
     for (const auto& l : landmarks) pairs.push_back({size_t(l.source_vertex), l.target});
     icp::LandmarkTerm landmark_term(
         pairs, pairs.empty() ? 0.0 : config_.landmark_weight / double(pairs.size()));
+    icp::TargetToModelTerm reverse_term(target.cloud, data,
+                                        config_.symmetric_weight / double(target.cloud.size()));
     std::vector<icp::Term*> terms = {&data_term, &smooth};
     if (!pairs.empty()) terms.push_back(&landmark_term);
+    if (config_.symmetric_weight > 0) terms.push_back(&reverse_term);
 
     data_term.update(model);
     if (data_term.report(model).inliers == 0 && pairs.empty())
@@ -162,6 +165,7 @@ NonRigidResult NonRigidRegistration::register_to(const Target& target,
             float(geometric(config_.max_distance_start, config_.max_distance_end, s, stages) * D);
         data_term.config().kernel.scale =
             float(geometric(config_.kernel_scale_start, config_.kernel_scale_end, s, stages) * D);
+        reverse_term.config() = data_term.config();
         icp::SolverConfig solver;
         solver.solver = icp::SolverType::LevenbergMarquardt;
         solver.max_iterations = config_.iterations;

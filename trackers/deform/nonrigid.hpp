@@ -59,6 +59,9 @@ struct NonRigidConfig {
     /// vertex (a k-d tree), which a target with outliers or noise (spiky triangles) prefers.
     bool closest_on_faces = true;
     double landmark_weight = 1.0;  ///< w_lm
+    /// Weight of the symmetric data term, target -> model (each target point pulls its closest
+    /// deformed vertex; normalised by the target's point count); 0 leaves it out.
+    double symmetric_weight = 1.0;
     double stiffness_start = 1.0, stiffness_end = 0.001;
     int stages = 6;
     int iterations = 8;       ///< Levenberg-Marquardt iterations per stage at most

@@ -1,6 +1,7 @@
 #include "trackers/deform/perturb.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numeric>
 #include <random>
@@ -142,6 +143,42 @@ icp::PointCloud render_view(const TriMesh& mesh, const Eigen::Vector3d& directio
         }
     }
     return cloud;
+}
+
+icp::PointCloud sample_surface(const TriMesh& mesh, size_t count, uint64_t seed) {
+    std::vector<std::array<Eigen::Vector3d, 3>> tris;
+    std::vector<double> cdf;
+    double total = 0;
+    for (auto f : mesh.faces()) {
+        std::array<Eigen::Vector3d, 3> t;
+        int k = 0;
+        for (auto v : mesh.fv_range(f))
+            if (k < 3) t[size_t(k++)] = point(mesh, v.idx());
+        if (k != 3) continue;
+        total += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).norm();
+        tris.push_back(t);
+        cdf.push_back(total);
+    }
+    icp::PointCloud out;
+    if (tris.empty() || !(total > 0)) return out;
+    std::mt19937_64 rng(seed);
+    for (size_t i = 0; i < count; ++i) {
+        const double a = uniform(rng) * total;
+        const size_t f = std::min(
+            tris.size() - 1, size_t(std::lower_bound(cdf.begin(), cdf.end(), a) - cdf.begin()));
+        double u = uniform(rng), v = uniform(rng);
+        if (u + v > 1) {
+            u = 1 - u;
+            v = 1 - v;
+        }
+        const auto& t = tris[f];
+        const Eigen::Vector3d p = t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]);
+        Eigen::Vector3d n = (t[1] - t[0]).cross(t[2] - t[0]);
+        n = n.norm() > 0 ? Eigen::Vector3d(n.normalized()) : Eigen::Vector3d::UnitZ();
+        out.points.push_back(p.cast<float>());
+        out.normals.push_back(n.cast<float>());
+    }
+    return out;
 }
 
 VertexError vertex_error(const std::vector<Eigen::Vector3d>& result, const TriMesh& truth,

@@ -33,6 +33,10 @@ namespace vscan::deform {
                                           int width, int height, double distance,
                                           std::vector<int>* visible = nullptr);
 
+/// @brief `count` points drawn uniformly on the mesh's surface (area-weighted triangles, uniform
+/// barycentrics) with their faces' normals: the same shape sampled independently of its vertices.
+[[nodiscard]] icp::PointCloud sample_surface(const TriMesh& mesh, size_t count, uint64_t seed);
+
 /// Per-vertex error of a result against a ground truth in the same order, as percentages of
 /// the ground truth's bounding-box diagonal.
 struct VertexError {
