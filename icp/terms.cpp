@@ -68,29 +68,28 @@ double match_cost(const DataTermConfig& c, const MatchState& s, const Eigen::Vec
     return s.weight * e;
 }
 
-/// Adds one match's rows, the plane row n^T J and the three point rows J, as one block of rows
-/// scaled by the square roots of their weights (one scatter into the equations).
+/// Adds one match's rows. With both parts, w_plane (n . e)^2 + w_point |e|^2 = e^T M e with
+/// M = w_plane n n^T + w_point I, so the four rows (plane and point) are folded into three,
+/// U J and U e with U^T U = M (Cholesky): the same H, g and cost for a quarter less work.
 void add_match(const DataTermConfig& c, double weight, const MatchState& s,
                const Eigen::Vector3d& m, const PointJacobian& J, NormalEquations& eq) {
     const double w = weight * s.weight;
+    if (!(w > 0)) return;
     const bool plane = c.plane_weight > 0, point = c.point_weight > 0;
-    const Eigen::Index rows = (plane ? 1 : 0) + (point ? 3 : 0);
     thread_local Eigen::MatrixXd A;
-    thread_local Eigen::VectorXd b;
-    A.resize(rows, J.J.cols());
-    b.resize(rows);
-    Eigen::Index k = 0;
-    if (plane) {
-        const double sp = std::sqrt(w * c.plane_weight);
-        A.row(k) = sp * (s.n.transpose() * J.J);
-        b(k++) = sp * s.n.dot(m - s.q);
+    const Eigen::Vector3d e = m - s.q;
+    if (plane && point) {
+        const Eigen::Matrix3d M = w * (c.plane_weight * s.n * s.n.transpose() +
+                                       c.point_weight * Eigen::Matrix3d::Identity());
+        const Eigen::Matrix3d U = M.llt().matrixU();
+        A.noalias() = U * J.J;
+        eq.add(J.blocks, A, U * e, 1.0);
+    } else if (plane) {
+        A.noalias() = s.n.transpose() * J.J;
+        eq.add(J.blocks, A, Eigen::Matrix<double, 1, 1>(s.n.dot(e)), w * c.plane_weight);
+    } else if (point) {
+        eq.add(J.blocks, J.J, e, w * c.point_weight);
     }
-    if (point) {
-        const double sq = std::sqrt(w * c.point_weight);
-        A.middleRows(k, 3) = sq * J.J;
-        b.segment(k, 3) = sq * (m - s.q);
-    }
-    eq.add(J.blocks, A, b, 1.0);
 }
 
 bool normals_compatible(const DataTermConfig& c, const Eigen::Vector3d& a,

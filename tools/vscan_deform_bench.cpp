@@ -1,6 +1,7 @@
 // vscan deform-bench: non-rigid registration over pairs of fixed-topology mesh sequences
 // (horse gallop, crane) with the perturbations of non-rigid benchmarks; per-vertex error
 // against the known correspondence.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -28,11 +29,11 @@ namespace fs = std::filesystem;
 struct DeformBenchArgs {
     std::string data = "../shared/data";
     std::vector<std::string> pairs;
-    std::vector<std::string> perturbations = {"clean",     "noise0.3",   "noise0.7",
+    std::vector<std::string> perturbations = {"clean",     "resampled",  "noise0.3", "noise0.7",
                                               "outliers5", "outliers50", "partial"};
     int landmarks = 20;
     bool both = false;  // also without landmarks
-    std::string markdown, json, dump;
+    std::string markdown, json, dump, sequence;
     deform::NonRigidConfig config;
 };
 
@@ -43,7 +44,7 @@ struct Pair {
 std::vector<Pair> default_pairs() {
     return {{"horse_gallop", "0001.obj", "0010.obj"},
             {"horse_gallop", "0010.obj", "0037.obj"},
-            {"horse_gallop", "0001.obj", "0025.obj"},
+            {"horse_gallop", "0001.obj", "0013.obj"},
             {"horse_gallop", "0004.obj", "0046.obj"},
             {"vlasic_crane", "mesh_0000.obj", "mesh_0010.obj"},
             {"vlasic_crane", "mesh_0010.obj", "mesh_0035.obj"}};
@@ -110,7 +111,59 @@ void dump_errors(const std::string& dir, const Pair& p, const std::string& pertu
     write_mesh((fs::path(dir) / (stem + ".ply")).string(), out);
 }
 
+/// Tracks the first frame's mesh through every frame of `set`, each seen by one depth camera
+/// (the partial view of the pairs), from the previous frame's result, without landmarks.
+int run_sequence_bench(const DeformBenchArgs& a) {
+    const fs::path dir = fs::path(a.data) / a.sequence;
+    std::vector<fs::path> files;
+    if (fs::is_directory(dir))
+        for (const auto& e : fs::directory_iterator(dir))
+            if (e.path().extension() == ".obj" &&
+                e.path().stem().string().find("reference") == std::string::npos)
+                files.push_back(e.path());
+    std::sort(files.begin(), files.end());
+    if (files.size() < 2) {
+        std::fprintf(stderr, "deform-bench: no sequence under '%s'\n", dir.string().c_str());
+        return 1;
+    }
+    const TriMesh first = read_mesh(files.front().string());
+    deform::NonRigidRegistration reg(first, a.config);
+    std::ostringstream md;
+    md << "| frame | visible RMSE % | visible median % | all RMSE % | seconds "
+          "|\n|---|---|---|---|---|\n";
+    std::printf("%-12s %8s %8s %8s %7s\n", "frame", "vis%", "vismed%", "all%", "s");
+    double worst = 0, total = 0;
+    for (size_t k = 1; k < files.size(); ++k) {
+        const TriMesh truth = read_mesh(files[k].string());
+        std::vector<int> visible;
+        const deform::Target target = deform::make_target(
+            deform::render_view(truth, Eigen::Vector3d(-1, -0.3, 0.2), 320, 240, 2.0, &visible));
+        const deform::NonRigidResult r = reg.register_to(target, {});
+        const deform::VertexError ev = deform::vertex_error(r.vertices, truth, visible);
+        const deform::VertexError e = deform::vertex_error(r.vertices, truth);
+        worst = std::max(worst, ev.rmse);
+        total += r.seconds;
+        std::printf("%-12s %8.3f %8.3f %8.3f %7.2f\n", files[k].stem().c_str(), ev.rmse, ev.median,
+                    e.rmse, r.seconds);
+        std::fflush(stdout);
+        char line[160];
+        std::snprintf(line, sizeof line, "| %s | %.2f | %.2f | %.2f | %.2f |\n",
+                      files[k].stem().c_str(), ev.rmse, ev.median, e.rmse, r.seconds);
+        md << line;
+        if (!a.dump.empty()) {
+            const Pair p{a.sequence, files.front().filename().string(),
+                         files[k].filename().string()};
+            dump_errors(a.dump, p, "sequence", false, first, truth, r);
+        }
+    }
+    std::printf("worst visible RMSE %.3f %% over %zu frames, %.2f s a frame\n", worst,
+                files.size() - 1, total / double(files.size() - 1));
+    if (!a.markdown.empty()) write_file_atomically(a.markdown, md.str());
+    return 0;
+}
+
 int run_deform_bench(const DeformBenchArgs& a) {
+    if (!a.sequence.empty()) return run_sequence_bench(a);
     std::vector<Pair> pairs;
     for (const auto& p : a.pairs) pairs.push_back(parse_pair(p));
     if (pairs.empty()) pairs = default_pairs();
@@ -224,6 +277,10 @@ Command add_deform_bench_command(CLI::App& app) {
                   "diagonal), partial (one 320x240 depth view)")
         ->capture_default_str();
     c->add_option("--landmarks", a->landmarks, "Landmarks per pair")->capture_default_str();
+    c->add_option(
+        "--sequence", a->sequence,
+        "Instead of pairs: track the first frame of SET (e.g. horse_gallop) through all its "
+        "frames, each a single depth view, and report the visible side's error per frame");
     c->add_flag("--both", a->both, "Also run every case without landmarks");
     add_nonrigid_options(c, a->config);
     c->add_option("--markdown", a->markdown, "Write the table as Markdown");

@@ -63,8 +63,8 @@ struct NonRigidConfig {
     /// deformed vertex; normalised by the target's point count); 0 leaves it out.
     double symmetric_weight = 1.0;
     double stiffness_start = 1.0, stiffness_end = 0.001;
-    int stages = 6;
-    int iterations = 8;       ///< Levenberg-Marquardt iterations per stage at most
+    int stages = 5;
+    int iterations = 6;       ///< Levenberg-Marquardt iterations per stage at most
     double tolerance = 1e-3;  ///< stage ends when the step (rad, node spacings) is below
 };
 
