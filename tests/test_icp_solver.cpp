@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include "icp/camera_terms.hpp"
 #include "icp/correspondence.hpp"
 #include "icp/normal_equations.hpp"
 #include "icp/rigid_model.hpp"
@@ -314,6 +315,123 @@ TEST(Solver, SameResultForAnyThreadCount) {
         else
             EXPECT_EQ(model.transform().matrix(), first) << threads << " threads";
     }
+}
+
+/// A camera 3 units in front of the origin, looking at it along +z.
+PinholeView test_view() {
+    PinholeView v;
+    v.fx = 400;
+    v.fy = 420;
+    v.cx = 160;
+    v.cy = 120;
+    v.T_camera_world = Eigen::Isometry3d::Identity();
+    v.T_camera_world.translation() = Eigen::Vector3d(0.1, -0.05, 3.0);
+    return v;
+}
+
+/// Distance (pixels) to a disc of radius r around (u0, v0), 0 inside: a smooth distance field.
+Image<float> disc_distance(int w, int h, double u0, double v0, double r) {
+    Image<float> d(w, h);
+    for (int v = 0; v < h; ++v)
+        for (int u = 0; u < w; ++u) d(u, v) = float(std::max(0.0, std::hypot(u - u0, v - v0) - r));
+    return d;
+}
+
+TEST(CameraTerms, GradientsMatchFiniteDifferences) {
+    std::vector<Eigen::Vector3f> points;
+    for (int i = 0; i < 12; ++i)
+        points.emplace_back(0.4f * std::cos(0.5f * i), 0.3f * std::sin(0.7f * i),
+                            0.2f * std::sin(1.3f * i));
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() =
+        Eigen::AngleAxisd(0.2, Eigen::Vector3d(0.3, 1, 0.1).normalized()).toRotationMatrix();
+    RigidModel model(points, T);
+    std::vector<ProjectedLandmarkTerm::Observation> obs;
+    for (size_t i = 0; i < points.size(); i += 2)
+        obs.push_back({i, Eigen::Vector2d(150 + 3.0 * i, 110 - 2.0 * i)});
+    ProjectedLandmarkTerm landmarks(test_view(), obs, 0.5, {KernelType::Huber, 20.0f});
+    test_util::expect_gradient_matches(model, landmarks, 1e-7, 1e-5);
+    // Points project around (173, 103) +- 60 px; the disc covers some of them only.
+    const Image<float> distance = disc_distance(320, 240, 190, 110, 25);
+    SilhouetteTerm silhouette(test_view(), distance, 2.0);
+    test_util::expect_gradient_matches(model, silhouette, 1e-7, 1e-4);
+}
+
+TEST(CameraTerms, ProjectedLandmarksRecoverAPose) {
+    // Twelve points seen by the camera from a known pose; start 6 degrees and 5 cm off.
+    std::vector<Eigen::Vector3f> points;
+    for (int i = 0; i < 12; ++i)
+        points.emplace_back(0.4f * std::cos(0.5f * i), 0.3f * std::sin(0.7f * i),
+                            0.2f * std::sin(1.3f * i));
+    Eigen::Isometry3d truth = Eigen::Isometry3d::Identity();
+    truth.linear() =
+        Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 0.5).normalized()).toRotationMatrix();
+    truth.translation() = Eigen::Vector3d(0.05, 0.02, 0.1);
+    const PinholeView view = test_view();
+    std::vector<ProjectedLandmarkTerm::Observation> obs;
+    for (size_t i = 0; i < points.size(); ++i) {
+        Eigen::Vector2d uv;
+        ASSERT_TRUE(view.project(truth * points[i].cast<double>(), uv));
+        obs.push_back({i, uv});
+    }
+    Eigen::Isometry3d start = truth;
+    start.linear() =
+        Eigen::AngleAxisd(0.1, Eigen::Vector3d(0, 1, 1).normalized()).toRotationMatrix() *
+        start.linear();
+    start.translation() += Eigen::Vector3d(0.03, -0.04, 0.0);
+    RigidModel model(points, start);
+    ProjectedLandmarkTerm term(view, obs);
+    std::vector<Term*> terms = {&term};
+    SolverConfig config;
+    config.max_iterations = 50;
+    config.tolerance = 1e-12;
+    (void)minimise(model, terms, config);
+    EXPECT_LT((model.transform().translation() - truth.translation()).norm(), 1e-7);
+    EXPECT_LT(Eigen::AngleAxisd(model.transform().linear() * truth.linear().transpose()).angle(),
+              1e-7);
+}
+
+TEST(CameraTerms, SilhouettePullsPointsIntoTheMask) {
+    // A flat disc of points facing the camera, shifted sideways out of the mask's disc: the
+    // silhouette term alone (translation only moves it: the model is rigid) must bring every
+    // point inside.
+    std::vector<Eigen::Vector3f> points;
+    for (int i = 0; i < 200; ++i) {
+        const float a = 0.1f * float(i), r = 0.1f * std::sqrt(float(i) / 200.0f);
+        points.emplace_back(r * std::cos(a), r * std::sin(a), 0.0f);
+    }
+    const PinholeView view = test_view();
+    // The mask: the disc as seen at its true place, 4 px wider.
+    Eigen::Vector2d centre;
+    ASSERT_TRUE(view.project(Eigen::Vector3d::Zero(), centre));
+    const Image<float> distance =
+        disc_distance(320, 240, centre.x(), centre.y(), 0.1 * view.fx / 3.0 + 4);
+    Eigen::Isometry3d start = Eigen::Isometry3d::Identity();
+    start.translation() = Eigen::Vector3d(0.12, -0.06, 0.0);
+    RigidModel model(points, start);
+    SilhouetteTerm term(view, distance);
+    term.update(model);
+    ASSERT_GT(term.report(model).inliers, 20u) << "points start outside the mask";
+    DampingTerm damping(1e-6);
+    std::vector<Term*> terms = {&term, &damping};
+    SolverConfig config;
+    config.max_iterations = 40;
+    const auto worst = [&] {
+        double d_max = 0;
+        for (size_t i = 0; i < model.size(); ++i) {
+            Eigen::Vector2d uv, g;
+            double d = 0;
+            EXPECT_TRUE(view.project(model.point(i), uv) &&
+                        sample_with_gradient(distance, uv.x(), uv.y(), d, g));
+            d_max = std::max(d_max, d);
+        }
+        return d_max;
+    };
+    const double before = worst();
+    EXPECT_GT(before, 5.0);
+    (void)minimise(model, terms, config);
+    // Points are pulled until they reach the mask (the term is one-sided: they stop at its edge).
+    EXPECT_LT(worst(), 0.05) << "pixels outside the mask, from " << before;
 }
 
 }  // namespace
