@@ -19,7 +19,7 @@ namespace vscan::icp {
 /// A match: target point, its unit normal (NaN when the target has none), the squared
 /// distance from the query, and where on the target it lies: the target point's index (a
 /// point set) or the triangle and the barycentric coordinates of the point in it (a mesh;
-/// index is then the triangle's vertex nearest to the point), -1 where unknown.
+/// index is then the triangle's corner of the largest barycentric weight), -1 where unknown.
 struct Match {
     Eigen::Vector3f point = Eigen::Vector3f::Zero();
     Eigen::Vector3f normal = Eigen::Vector3f::Constant(NAN);

@@ -79,6 +79,9 @@ class Model {
     /// blendshape weights): value(), lower() and upper() have dim() entries, +-inf where a
     /// parameter is unbounded (and value() is then unused). Models without bounds keep these.
     [[nodiscard]] virtual bool bounded() const { return false; }
+    /// @brief Whether value() holds the parameters (vector parameters, additive retraction):
+    /// what priors on the parameters themselves (icp/terms.hpp GaussianPrior) need.
+    [[nodiscard]] virtual bool has_values() const { return bounded(); }
     [[nodiscard]] virtual Eigen::VectorXd value() const { return Eigen::VectorXd::Zero(dim()); }
     [[nodiscard]] virtual Eigen::VectorXd lower() const {
         return Eigen::VectorXd::Constant(dim(), -std::numeric_limits<double>::infinity());

@@ -100,6 +100,24 @@ void NormalEquations::add(const std::vector<int>& blocks,
                           const Eigen::Ref<const Eigen::MatrixXd>& J,
                           const Eigen::Ref<const Eigen::VectorXd>& r, double w) {
     const BlockLayout& L = *layout_;
+    // Checked before anything is written: blocks ascending (the upper triangle is block a <= b)
+    // and, with sparse storage, every pair declared.
+    int expected_cols = 0;
+    for (size_t k = 0; k < blocks.size(); ++k) {
+        if (blocks[k] < 0 || blocks[k] >= L.blocks() || (k > 0 && blocks[k] <= blocks[k - 1]))
+            throw std::logic_error(
+                "NormalEquations: the blocks of a row must ascend, without repeats");
+        expected_cols += L.size(blocks[k]);
+    }
+    if (expected_cols != J.cols() || J.rows() != r.size())
+        throw std::logic_error(
+            "NormalEquations: the Jacobian's shape does not match its blocks and residuals");
+    thread_local std::vector<double*> slots;
+    slots.clear();
+    if (structure_)
+        for (size_t ka = 0; ka < blocks.size(); ++ka)
+            for (size_t kb = ka; kb < blocks.size(); ++kb)
+                slots.push_back(block(blocks[ka], blocks[kb]));
     // The local w J^T J (upper triangle) and w J^T r once, by coefficient loops (the products
     // are far too small for Eigen's blocked kernels), then scattered block by block.
     const Eigen::Index cols = J.cols(), rows = J.rows();
@@ -124,6 +142,7 @@ void NormalEquations::add(const std::vector<int>& blocks,
             local_products<Eigen::Dynamic>(J, r, w, local, local_g);
     }
     int ca = 0;
+    size_t slot = 0;
     for (size_t ka = 0; ka < blocks.size(); ++ka) {
         const int a = blocks[ka], na = L.size(a), oa = L.offset(a);
         g.segment(oa, na) += local_g.segment(ca, na);
@@ -131,7 +150,7 @@ void NormalEquations::add(const std::vector<int>& blocks,
         for (size_t kb = ka; kb < blocks.size(); ++kb) {
             const int b = blocks[kb], nb = L.size(b);
             if (structure_) {
-                double* H = block(a, b);
+                double* H = slots[slot++];
                 for (int i = 0; i < na; ++i)
                     for (int j = (a == b ? i : 0); j < nb; ++j)
                         H[i * nb + j] += local(ca + i, cb + j);

@@ -38,8 +38,9 @@ Result register_rigid(const PointCloud& source, const CorrespondenceSearch& targ
     solver.lambda = config.lm_lambda;
     solver.tolerance = config.tolerance;
     solver.storage = Storage::Dense;
-    // Six matches at least: fewer cannot fix a pose.
-    const size_t rows = (config.plane_weight > 0 ? 1 : 0) + (config.point_weight > 0 ? 3 : 0);
+    // Six matches at least: fewer cannot fix a pose. A match is one row (plane), three (point)
+    // or three (both, folded: icp/terms.cpp add_match).
+    const size_t rows = config.point_weight > 0 ? 3 : 1;
     solver.min_residuals = 6 * std::max<size_t>(1, rows);
     const SolverReport report = minimise(model, terms, solver);
 

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <functional>
 #include <stdexcept>
+#include <string>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -120,6 +121,10 @@ void PointToTargetTerm::declare(const Model& model, SparsityPattern& pattern) co
 
 void PointToTargetTerm::update(const Model& model) {
     const size_t n = points_.empty() ? model.size() : points_.size();
+    for (size_t i : points_)
+        if (i >= model.size())
+            throw std::out_of_range("point_to_target: model point " + std::to_string(i) + " of " +
+                                    std::to_string(model.size()));
     matches_.resize(n);
     const float gate_sq = config_.max_distance * config_.max_distance;
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 256), [&](const auto& r) {
@@ -238,6 +243,13 @@ TermReport TargetToModelTerm::report(const Model& model) const {
 }
 
 // ---------------------------------------------------------------------------------------------
+void LandmarkTerm::update(const Model& model) {
+    for (const auto& p : pairs_)
+        if (p.model_point >= model.size())
+            throw std::out_of_range("landmark names model point " + std::to_string(p.model_point) +
+                                    " of " + std::to_string(model.size()));
+}
+
 void LandmarkTerm::declare(const Model& model, SparsityPattern& pattern) const {
     PointJacobian J;
     for (const auto& p : pairs_) {
@@ -297,6 +309,16 @@ Eigen::VectorXd GaussianPrior::residual(const Model& model) const {
     for (size_t k = 0; k < parameters_.size(); ++k)
         d(Eigen::Index(k)) = x(parameters_[k]) - mean_(Eigen::Index(k));
     return L_ * d;
+}
+
+void GaussianPrior::update(const Model& model) {
+    if (!model.has_values())
+        throw std::invalid_argument(
+            "GaussianPrior: the model's parameters are not a vector (Model::has_values)");
+    for (int p : parameters_)
+        if (p < 0 || p >= model.dim())
+            throw std::invalid_argument("GaussianPrior: parameter " + std::to_string(p) +
+                                        " of a model with " + std::to_string(model.dim()));
 }
 
 void GaussianPrior::declare(const Model& model, SparsityPattern& pattern) const {

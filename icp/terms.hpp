@@ -102,6 +102,8 @@ class LandmarkTerm final : public Term {
         : Term(weight), pairs_(std::move(pairs)) {}
     [[nodiscard]] std::string name() const override { return "landmarks"; }
     void declare(const Model& model, SparsityPattern& pattern) const override;
+    /// Throws std::out_of_range for a pair naming a model point that does not exist.
+    void update(const Model& model) override;
     void linearise(const Model& model, NormalEquations& equations) const override;
     [[nodiscard]] double cost(const Model& model, const Eigen::VectorXd& step) const override;
     [[nodiscard]] TermReport report(const Model& model) const override;
@@ -130,6 +132,9 @@ class GaussianPrior final : public Term {
                   std::string name = "gaussian_prior");
     [[nodiscard]] std::string name() const override { return name_; }
     void declare(const Model& model, SparsityPattern& pattern) const override;
+    /// Throws std::invalid_argument for a model without values (Model::has_values) or a
+    /// parameter index beyond its dimension.
+    void update(const Model& model) override;
     void linearise(const Model& model, NormalEquations& equations) const override;
     [[nodiscard]] double cost(const Model& model, const Eigen::VectorXd& step) const override;
     void set_mean(const Eigen::VectorXd& mean) { mean_ = mean; }

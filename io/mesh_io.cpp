@@ -651,7 +651,13 @@ void write_glb_animation(const std::string& path, const TriMesh& mesh,
     for (size_t k = 1; k < times.size(); ++k)
         if (!(times[k] > times[k - 1]))
             throw std::invalid_argument("cannot write '" + path + "': frame times must increase");
-    if (mesh.n_faces() == 0 || frames.empty()) {
+    if (mesh.has_vertex_status())
+        for (auto v : mesh.all_vertices())
+            if (mesh.status(v).deleted())
+                throw std::invalid_argument(
+                    "cannot write '" + path +
+                    "': the mesh has deleted vertices (collect its garbage first)");
+    if (mesh.n_faces() == 0 || frames.empty()) {  // morph targets need triangles here: a still
         write_glb(path, mesh);
         return;
     }

@@ -17,7 +17,8 @@ void write_ply(const std::string& path, const TriMesh& mesh);
 void write_glb(const std::string& path, const TriMesh& mesh);
 /// write_glb plus one morph target per frame (the frame's vertex positions, in `mesh`'s vertex
 /// order, as displacements from `mesh`) and an animation "deformation" that blends from target
-/// to target at `times` (seconds, increasing): plays in glTF viewers. Throws
+/// to target at `times` (seconds, increasing): plays in glTF viewers. A mesh without faces is
+/// written still (write_glb). Positions only: normals are not morphed. Throws
 /// std::invalid_argument naming the file on a frame of another vertex count or bad times.
 void write_glb_animation(const std::string& path, const TriMesh& mesh,
                          const std::vector<std::vector<Eigen::Vector3f>>& frames,

@@ -9,7 +9,8 @@ namespace vscan::raycast {
 
 /// @brief Matches a query to the closest point of `scene`'s mesh (exact, any point on any
 /// triangle, not just vertices), with that triangle's unit geometric normal, its face index,
-/// the point's barycentric coordinates in it and its nearest corner's vertex index. The scene must
+/// the point's barycentric coordinates in it and the vertex index of the corner with the
+/// largest barycentric weight. The scene must
 /// outlive the search. Thread-safe (MeshScene::closest_point is).
 class MeshCorrespondence final : public icp::CorrespondenceSearch {
   public:

@@ -49,6 +49,10 @@ inline void expect_gradient_matches(icp::Model& model, icp::Term& term, double h
     icp::NormalEquations eq(model.layout(), icp::Storage::Dense, nullptr);
     term.linearise(model, eq);
     ASSERT_GT(eq.count, 0u) << term.name() << " added no rows";
+    // Its cost at the linearisation point is exactly what its rows say (sum w r^2).
+    EXPECT_NEAR(term.cost(model, Eigen::VectorXd::Zero(model.dim())), eq.cost,
+                1e-10 * std::max(1.0, eq.cost))
+        << term.name();
     const std::vector<double> saved = model.state();
     const double scale = std::max(1e-12, eq.g.lpNorm<Eigen::Infinity>());
     for (int j = 0; j < model.dim(); ++j) {

@@ -65,6 +65,7 @@ class LinearModel final : public Model {
         x_ = Eigen::Map<const Eigen::VectorXd>(s.data(), x_.size());
     }
     [[nodiscard]] bool bounded() const override { return bounded_; }
+    [[nodiscard]] bool has_values() const override { return true; }
     [[nodiscard]] Eigen::VectorXd value() const override { return x_; }
     [[nodiscard]] Eigen::VectorXd lower() const override {
         return bounded_ ? Eigen::VectorXd::Zero(dim()) : Model::lower();
@@ -204,9 +205,30 @@ TEST(NormalEquations, DenseAndSparseGiveTheSameStep) {
         ASSERT_TRUE(ss.ok);
         EXPECT_LT((sd.dx - ss.dx).norm(), 1e-7 * sd.dx.norm()) << "lambda " << lambda;
     }
-    // An undeclared pair of blocks is an error, not a silent loss.
+    // accumulate's parts sum to what one sequential pass gives (5000 rows: 8 parts).
+    NormalEquations parallel(model.layout(), Storage::Sparse, &pattern), serial = parallel;
+    const auto row = [&](size_t k, NormalEquations& e) {
+        thread_local PointJacobian Jk;
+        model.jacobian(k % model.size(), Jk);
+        e.add(Jk.blocks, Jk.J, Eigen::Vector3d(std::sin(0.1 * k), std::cos(0.3 * k), 0.5),
+              1.0 + 0.001 * k);
+    };
+    parallel.accumulate(5000, row);
+    for (size_t k = 0; k < 5000; ++k) row(k, serial);
+    EXPECT_EQ(parallel.count, serial.count);
+    EXPECT_LT((parallel.dense_matrix() - serial.dense_matrix()).norm(),
+              1e-12 * serial.dense_matrix().norm());
+    EXPECT_LT((parallel.g - serial.g).norm(), 1e-12 * serial.g.norm());
+    // A row with blocks out of order, or an undeclared pair of blocks, is an error (and
+    // nothing of it is added).
+    const Eigen::VectorXd g_before = sparse.g;
+    EXPECT_THROW(sparse.add({1, 0}, Eigen::MatrixXd::Ones(1, 6), Eigen::VectorXd::Ones(1), 1.0),
+                 std::logic_error);
+    EXPECT_THROW(dense.add({1, 0}, Eigen::MatrixXd::Ones(1, 6), Eigen::VectorXd::Ones(1), 1.0),
+                 std::logic_error);
     EXPECT_THROW(sparse.add({0, 20}, Eigen::MatrixXd::Ones(1, 6), Eigen::VectorXd::Ones(1), 1.0),
                  std::logic_error);
+    EXPECT_EQ(sparse.g, g_before);
 
     // minimise with either storage reaches the same parameters.
     LinearModel m1 = model, m2 = model;
@@ -283,6 +305,13 @@ TEST(Solver, BoxBoundsHoldAndFreeParametersConverge) {
     }
     EXPECT_DOUBLE_EQ(model.x()(0), 1.0);
     EXPECT_DOUBLE_EQ(model.x()(1), 0.0);
+    // The sparse path holds active bounds differently (a dominant diagonal): the same answer.
+    LinearModel sparse_model(60, 6, 1, true, 11);
+    sparse_model.x() = Eigen::VectorXd::Constant(6, 0.5);
+    SolverConfig sparse_config = config;
+    sparse_config.storage = Storage::Sparse;
+    (void)minimise(sparse_model, terms, sparse_config);
+    EXPECT_LT((sparse_model.x() - model.x()).norm(), 1e-8);
     // The optimum of the box-constrained problem (KKT): no gradient along the free parameters,
     // and the gradient at each active bound points out of the box.
     NormalEquations eq(model.layout(), Storage::Dense, nullptr);

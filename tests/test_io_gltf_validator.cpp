@@ -125,9 +125,9 @@ TEST(GltfValidator, MorphTargetAnimationHasNoErrorsOrWarnings) {
     }
     write_glb_animation(dir.file("anim.glb"), mesh, frames, {0.0, 0.1, 0.2, 0.3});
     expect_clean(dir.file("anim.glb"));
-    // The morph targets are read back as the frames' displacements.
     const nlohmann::json report = validate(dir.file("anim.glb"));
     EXPECT_EQ(report["info"]["animationCount"], 1) << report.dump(2);
+    // Bad times are refused before anything is written.
     EXPECT_THROW(write_glb_animation(dir.file("bad.glb"), mesh, frames, {0.0, 0.1, 0.1, 0.3}),
                  std::invalid_argument);
     EXPECT_FALSE(fs::exists(dir.file("bad.glb")));

@@ -74,7 +74,11 @@ deform::Target read_target(const DeformArgs& a, const std::string& path) {
                 "'" + path + "' is a depth image: give its camera (--intrinsics or --camera)");
         SequenceOptions so;
         a.camera.apply(so);
-        const Intrinsics K = so.intrinsics ? *so.intrinsics : *camera_preset(so.camera);
+        const auto preset = so.intrinsics ? so.intrinsics : camera_preset(so.camera);
+        if (!preset)
+            throw std::invalid_argument("unknown camera preset '" + so.camera +
+                                        "' (known: " + camera_preset_names() + ")");
+        const Intrinsics K = *preset;
         return depth_target(read_depth(path, a.camera.depth_scale), K, path);
     }
     const TriMesh mesh = read_mesh(path);

@@ -60,6 +60,13 @@ Pair parse_pair(const std::string& text) {
             text.substr(colon + 1)};
 }
 
+/// FNV-1a: a seed from a perturbation's name that is the same with any standard library.
+uint64_t fnv1a(const std::string& s) {
+    uint64_t h = 1469598103934665603ull;
+    for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+    return h;
+}
+
 /// The target of one perturbation and the vertices of the ground truth it shows.
 deform::Target perturbed(const TriMesh& truth, const std::string& kind, std::vector<int>& visible,
                          uint64_t seed) {
@@ -192,8 +199,7 @@ int run_deform_bench(const DeformBenchArgs& a) {
         for (size_t k = 0; k < a.perturbations.size(); ++k) {
             std::vector<int> visible;
             const deform::Target target =
-                perturbed(truth, a.perturbations[k], visible,
-                          std::hash<std::string>{}(a.perturbations[k]) % 100000);
+                perturbed(truth, a.perturbations[k], visible, fnv1a(a.perturbations[k]) % 100000);
             for (int with_lm = a.both ? 0 : 1; with_lm <= 1; ++with_lm) {
                 std::vector<deform::Landmark> lms;
                 if (with_lm)

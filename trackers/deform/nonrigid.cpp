@@ -18,10 +18,13 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-/// s0 (s1 / s0)^(k / (n - 1)): from s0 at the first stage to s1 at the last.
+/// s0 (s1 / s0)^(k / (n - 1)): from s0 at the first stage to s1 at the last (linearly when an
+/// end is 0, which a geometric sequence cannot reach).
 double geometric(double s0, double s1, int k, int n) {
-    if (n <= 1 || !(s0 > 0) || !(s1 > 0)) return s1;
-    return s0 * std::pow(s1 / s0, double(k) / double(n - 1));
+    if (n <= 1) return s1;
+    const double t = double(k) / double(n - 1);
+    if (!(s0 > 0) || !(s1 > 0)) return s0 + t * (s1 - s0);
+    return s0 * std::pow(s1 / s0, t);
 }
 
 }  // namespace

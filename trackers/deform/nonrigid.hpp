@@ -5,11 +5,13 @@
 /// Energy (Li, Sumner, Pauly, "Global Correspondence Optimization for Non-Rigid Registration of
 /// Depth Scans", SGP 2008; Li et al. 2009), every term normalised by its count so that the
 /// weights are unit-free:
-///   E = E_data / N_v + stiffness E_reg / N_edges + w_lm E_landmarks / N_lm
+///   E = E_data / N_v + stiffness E_reg / (2 N_edges) + w_lm E_landmarks / N_lm
+///       + w_sym E_sym / N_target
 ///   E_data: robust point-to-plane + point-to-point from each deformed vertex to its closest
 ///           target point (searched again at every iteration, within a gate, with compatible
 ///           normals), the Welsch kernel by default, so that noise, outliers and missing parts
 ///           do not pull the surface;
+///   E_sym:  each target point to its closest deformed vertex (TargetToModelTerm);
 ///   E_reg:  the graph's smoothness (GraphSmoothnessTerm; the rotations are kept rotations).
 /// Schedule: the stiffness starts high (the first stage is nearly rigid) and is divided by a
 /// constant factor per stage down to its final value (Li et al. 2008's relaxation); each stage
