@@ -1,7 +1,5 @@
 // vscan deform: non-rigid registration (embedded deformation graph) of a mesh onto a target,
 // or tracking of a template through a sequence of targets.
-#include <unistd.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -22,6 +20,7 @@
 #include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/deform_options.hpp"
+#include "tools/progress.hpp"
 #include "trackers/deform/nonrigid.hpp"
 
 namespace vscan::cli {
@@ -203,12 +202,12 @@ int run_pair(const DeformArgs& a) {
             ? std::vector<deform::Landmark>{}
             : read_landmarks(a.landmarks, source.n_vertices(), target, is_depth_image(a.target));
     deform::NonRigidRegistration reg(source, a.config);
-    const bool tty = isatty(fileno(stderr));
+    ProgressLine bar(0.0);  // a pair's stages come seconds apart: every one off a terminal too
     const auto progress = [&](int s, int n) {
-        if (!a.quiet) std::fprintf(stderr, tty ? "\rstage %d/%d" : "stage %d/%d\n", s, n);
+        if (!a.quiet) bar.show("stage " + std::to_string(s) + "/" + std::to_string(n), s == n);
     };
     const deform::NonRigidResult r = reg.register_to(target, landmarks, progress);
-    if (!a.quiet && tty) std::fprintf(stderr, "\n");
+    bar.break_line();
     write_mesh(a.output, deformed_mesh(source, r));
     if (!a.correspondences.empty()) write_correspondences(a.correspondences, r);
     if (!a.graph.empty()) write_graph(a.graph, reg.model());
@@ -283,9 +282,8 @@ int run_sequence(const DeformArgs& a) {
     std::vector<double> times;
     nlohmann::json report_frames = nlohmann::json::array();
     int skipped = 0;
-    const bool tty = isatty(fileno(stderr));
+    ProgressLine bar;
     const auto t0 = std::chrono::steady_clock::now();
-    auto last_print = t0;
     for (size_t k = 0; k < frames.size(); ++k) {
         const std::string name =
             frames.tum ? frames.tum->entries()[k].depth_path : frames.meshes[k].string();
@@ -315,18 +313,16 @@ int run_sequence(const DeformArgs& a) {
             ++skipped;
             row["tracked"] = false;
             row["error"] = e.what();
-            std::fprintf(stderr, "%swarning: frame %zu (%s) skipped: %s\n", tty ? "\n" : "", k,
-                         stem.c_str(), e.what());
+            bar.break_line();
+            std::fprintf(stderr, "warning: frame %zu (%s) skipped: %s\n", k, stem.c_str(),
+                         e.what());
         }
         report_frames.push_back(row);
-        const auto now = std::chrono::steady_clock::now();
-        if (!a.quiet && (tty || std::chrono::duration<double>(now - last_print).count() > 5.0 ||
-                         k + 1 == frames.size())) {
-            std::fprintf(stderr, tty ? "\rframe %zu/%zu" : "frame %zu/%zu\n", k + 1, frames.size());
-            last_print = now;
-        }
+        if (!a.quiet)
+            bar.show("frame " + std::to_string(k + 1) + "/" + std::to_string(frames.size()),
+                     k + 1 == frames.size());
     }
-    if (!a.quiet && tty) std::fprintf(stderr, "\n");
+    bar.break_line();
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (animation.empty())

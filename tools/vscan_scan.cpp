@@ -15,6 +15,7 @@
 #include "scanner/scan.hpp"
 #include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
+#include "tools/progress.hpp"
 
 namespace vscan::cli {
 namespace {
@@ -50,16 +51,17 @@ extern "C" void on_signal(int) {
     ::_exit(kExitAborted);
 }
 
-void print_progress(const scanner::FrameResult& r, size_t done, size_t total, double seconds,
-                    size_t lost) {
+std::string progress_text(const scanner::FrameResult& r, size_t done, size_t total, double seconds,
+                          size_t lost) {
     const int width = 30;
     const int filled = total ? int(double(width) * double(done) / double(total)) : 0;
     std::string bar(size_t(filled), '=');
     bar.resize(size_t(width), ' ');
-    std::fprintf(stderr, "\r[%s] %zu/%zu  %5.1f fps  %s  lost %zu   ", bar.c_str(), done, total,
-                 seconds > 0 ? double(done) / seconds : 0.0, r.tracked ? "tracking" : "LOST    ",
-                 lost);
-    std::fflush(stderr);
+    char line[200];
+    std::snprintf(line, sizeof line, "[%s] %zu/%zu  %5.1f fps  %s  lost %zu   ", bar.c_str(), done,
+                  total, seconds > 0 ? double(done) / seconds : 0.0,
+                  r.tracked ? "tracking" : "LOST    ", lost);
+    return line;
 }
 
 int run_scan(ScanArgs& a) {
@@ -78,10 +80,10 @@ int run_scan(ScanArgs& a) {
         a.output = a.resume;
     }
     a.options.output_dir = a.output;
-    bool progress_line = false;  // a warning starts on a fresh line, not after the progress bar
+    ProgressLine bar;  // a warning starts on a fresh line, not after the progress bar
     a.options.on_warning = [&](const std::string& w) {
-        std::fprintf(stderr, "%swarning: %s\n", progress_line ? "\n" : "", w.c_str());
-        progress_line = false;
+        bar.break_line();
+        std::fprintf(stderr, "warning: %s\n", w.c_str());
     };
     a.options.write_map = !a.no_map;
     a.config.recovery.enabled = !a.no_recovery;
@@ -108,11 +110,10 @@ int run_scan(ScanArgs& a) {
             if (!r.tracked) ++lost;
             const double s =
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-            print_progress(r, done, total, s, lost);
-            progress_line = true;
+            bar.show(progress_text(r, done, total, s, lost), done == total);
         };
     const auto s = scanner::scan_sequence(sequence, a.config, a.options, progress);
-    if (!a.quiet) std::fprintf(stderr, "\n");
+    bar.break_line();
 
     if (!s.warnings.empty())
         std::fprintf(stderr, "%zu warning(s), listed in %s/report.json\n", s.warnings.size(),
