@@ -87,6 +87,33 @@ NormalEquations::NormalEquations(const BlockLayout& layout, Storage storage,
     structure_ = std::move(s);
 }
 
+NormalEquations::NormalEquations(const NormalEquations& o)
+    : g(o.g),
+      cost(o.cost),
+      residual_sq(o.residual_sq),
+      count(o.count),
+      layout_(o.layout_),
+      structure_(o.structure_),
+      H_(o.H_),
+      values_(o.values_) {}
+
+NormalEquations& NormalEquations::operator=(const NormalEquations& o) {
+    if (this != &o) {
+        g = o.g;
+        cost = o.cost;
+        residual_sq = o.residual_sq;
+        count = o.count;
+        layout_ = o.layout_;
+        structure_ = o.structure_;
+        H_ = o.H_;
+        values_ = o.values_;
+        partials_.reset();
+    }
+    return *this;
+}
+
+NormalEquations::~NormalEquations() = default;
+
 double* NormalEquations::block(int a, int b) {
     const auto& row = structure_->columns[size_t(a)];
     const auto it = std::lower_bound(row.begin(), row.end(), b);
@@ -225,7 +252,15 @@ Eigen::MatrixXd NormalEquations::dense_matrix() const {
     return H;
 }
 
-void NormalEquations::sparse_upper(Eigen::SparseMatrix<double>& upper) const {
+void NormalEquations::sparse_upper(Eigen::SparseMatrix<double>& upper,
+                                   std::vector<size_t>& map) const {
+    if (!map.empty() && upper.nonZeros() == Eigen::Index(map.size())) {
+        double* v = upper.valuePtr();
+        for (size_t k = 0; k < map.size(); ++k) v[k] = values_[map[k]];
+        return;
+    }
+    // First call: the pattern, each entry's value being its index into values_ (exact in double),
+    // read back as the map.
     const BlockLayout& L = *layout_;
     std::vector<Eigen::Triplet<double>> triplets;
     triplets.reserve(values_.size());
@@ -233,14 +268,21 @@ void NormalEquations::sparse_upper(Eigen::SparseMatrix<double>& upper) const {
         const auto& row = structure_->columns[size_t(a)];
         for (size_t k = 0; k < row.size(); ++k) {
             const int b = row[k], na = L.size(a), nb = L.size(b);
-            const double* v = values_.data() + structure_->offsets[size_t(a)][k];
+            const size_t base = structure_->offsets[size_t(a)][k];
             for (int i = 0; i < na; ++i)
                 for (int j = (a == b ? i : 0); j < nb; ++j)
-                    triplets.emplace_back(L.offset(a) + i, L.offset(b) + j, v[i * nb + j]);
+                    triplets.emplace_back(L.offset(a) + i, L.offset(b) + j,
+                                          double(base + size_t(i * nb + j)));
         }
     }
     upper.resize(dim(), dim());
     upper.setFromTriplets(triplets.begin(), triplets.end());
+    map.resize(size_t(upper.nonZeros()));
+    double* v = upper.valuePtr();
+    for (size_t k = 0; k < map.size(); ++k) {
+        map[k] = size_t(v[k]);
+        v[k] = values_[map[k]];
+    }
 }
 
 Eigen::VectorXd NormalEquations::diagonal() const {
@@ -259,6 +301,8 @@ struct LinearSolver::Sparse {
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Upper> ldlt;
     bool analysed = false;
     Eigen::SparseMatrix<double> A;
+    std::vector<size_t> map;             // A's values from the equations' block storage
+    std::vector<Eigen::Index> diagonal;  // where A(j, j) sits in A's values
 };
 
 LinearSolver::LinearSolver() = default;
@@ -286,12 +330,16 @@ SolveStep LinearSolver::solve(const NormalEquations& eq, double lambda,
     }
     if (!sparse_) sparse_ = std::make_unique<Sparse>();
     Sparse& s = *sparse_;
-    eq.sparse_upper(s.A);
+    eq.sparse_upper(s.A, s.map);
+    if (s.diagonal.size() != size_t(n)) {
+        s.diagonal.resize(size_t(n));
+        for (int j = 0; j < n; ++j) s.diagonal[size_t(j)] = &s.A.coeffRef(j, j) - s.A.valuePtr();
+    }
     const Eigen::VectorXd d = eq.diagonal();
     const double floor = 1e-9 * std::max(d.mean(), 1e-300);
     const double big = 1e12 * std::max(d.maxCoeff(), 1.0);
     for (int j = 0; j < n; ++j) {
-        double& a = s.A.coeffRef(j, j);
+        double& a = s.A.valuePtr()[s.diagonal[size_t(j)]];
         a = a * (1.0 + lambda) + floor;
         if (any_fixed && fixed[size_t(j)]) {
             a = big;

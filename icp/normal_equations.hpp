@@ -50,6 +50,12 @@ class NormalEquations {
   public:
     /// @brief Storage::Auto picks by layout.dim(); sparse storage needs `pattern` (finalised).
     NormalEquations(const BlockLayout& layout, Storage storage, const SparsityPattern* pattern);
+    /// Copies the equations, not accumulate()'s workspaces.
+    NormalEquations(const NormalEquations& other);
+    NormalEquations& operator=(const NormalEquations& other);
+    NormalEquations(NormalEquations&&) noexcept = default;
+    NormalEquations& operator=(NormalEquations&&) noexcept = default;
+    ~NormalEquations();
 
     [[nodiscard]] int dim() const { return layout_->dim(); }
     [[nodiscard]] bool sparse() const { return structure_ != nullptr; }
@@ -77,7 +83,9 @@ class NormalEquations {
     /// @brief The full symmetric H (dense storage, or assembled from the blocks).
     [[nodiscard]] Eigen::MatrixXd dense_matrix() const;
     /// @brief The upper triangle of H as a compressed sparse matrix with the fixed pattern.
-    void sparse_upper(Eigen::SparseMatrix<double>& upper) const;
+    /// `map` caches where each of its values comes from: empty on the first call (which builds
+    /// the matrix and fills it), reused by later calls with the same pattern (which only copy).
+    void sparse_upper(Eigen::SparseMatrix<double>& upper, std::vector<size_t>& map) const;
     /// @brief H_jj (the diagonal).
     [[nodiscard]] Eigen::VectorXd diagonal() const;
 
@@ -92,6 +100,7 @@ class NormalEquations {
     std::shared_ptr<const Structure> structure_;
     Eigen::MatrixXd H_;           // dense storage: upper triangle accumulated
     std::vector<double> values_;  // sparse storage: the blocks, row-major, Structure's order
+    std::unique_ptr<std::vector<NormalEquations>> partials_;  // accumulate's parts 1.., kept
     [[nodiscard]] double* block(int a, int b);
 };
 
@@ -103,15 +112,20 @@ void NormalEquations::accumulate(size_t count, const Fn& fn) {
         for (size_t i = 0; i < count; ++i) fn(i, *this);
         return;
     }
-    std::vector<NormalEquations> partial(parts, *this);
-    for (auto& p : partial) p.set_zero();
+    // Part 0 goes straight onto these equations, parts 1.. into zeroed workspaces (kept between
+    // calls), added after in order: a fixed partition, so the sums do not depend on threads.
+    if (!partials_ || partials_->size() != parts - 1) {
+        partials_ = std::make_unique<std::vector<NormalEquations>>(parts - 1, *this);
+    }
+    for (auto& p : *partials_) p.set_zero();
     tbb::parallel_for(tbb::blocked_range<size_t>(0, parts, 1), [&](const auto& r) {
         for (size_t p = r.begin(); p != r.end(); ++p) {
+            NormalEquations& target = p == 0 ? *this : (*partials_)[p - 1];
             const size_t begin = p * count / parts, end = (p + 1) * count / parts;
-            for (size_t i = begin; i < end; ++i) fn(i, partial[p]);
+            for (size_t i = begin; i < end; ++i) fn(i, target);
         }
     });
-    for (const auto& p : partial) *this += p;
+    for (const auto& p : *partials_) *this += p;
 }
 
 /// @brief A step of the linearised problem and what the solve saw.
