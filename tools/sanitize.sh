@@ -20,8 +20,9 @@ JOBS="${JOBS:-2}"
 # SurfelMap tests. Their accuracy bounds are checked in the normal build. Likewise the two
 # 20000-point BlobTests that carry Sparse ICP (150-160 s each under ASan, 5 s in the release
 # build): SmallBlob.SparseIcpRecoversThirtyDegreesAndResistsOutliers runs the same code on 3000
-# points.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
+# points. NonRigid.HorseGallopWithLandmarks (real data, 28 s under ASan) runs the code that the
+# bent-tube tests already sanitize.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
