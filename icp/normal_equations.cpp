@@ -51,6 +51,18 @@ void local_products(const Eigen::Ref<const Eigen::MatrixXd>& J,
     }
 }
 
+/// local = w J^T J (all of it), local_g = w J^T r for an R x C Jacobian, by fixed-size products.
+template <int R, int C>
+void fixed_products(const Eigen::Ref<const Eigen::MatrixXd>& J,
+                    const Eigen::Ref<const Eigen::VectorXd>& r, double w, Eigen::MatrixXd& local,
+                    Eigen::VectorXd& local_g) {
+    const Eigen::Matrix<double, R, C> A = J;
+    const Eigen::Matrix<double, C, R> At = w * A.transpose();
+    const Eigen::Matrix<double, C, C> H = At.lazyProduct(A);
+    local = H;
+    local_g = At * Eigen::Matrix<double, R, 1>(r);
+}
+
 }  // namespace
 
 struct NormalEquations::Structure {
@@ -152,21 +164,53 @@ void NormalEquations::add(const std::vector<int>& blocks,
     thread_local Eigen::VectorXd local_g;
     local.resize(cols, cols);
     local_g.resize(cols);
-    switch (rows) {  // the common row counts with the inner sums unrolled
-        case 1:
-            local_products<1>(J, r, w, local, local_g);
-            break;
-        case 2:
-            local_products<2>(J, r, w, local, local_g);
-            break;
-        case 3:
-            local_products<3>(J, r, w, local, local_g);
-            break;
-        case 4:
-            local_products<4>(J, r, w, local, local_g);
-            break;
-        default:
-            local_products<Eigen::Dynamic>(J, r, w, local, local_g);
+    // The shapes of the common models' points (1 or 3 rows over 1-4 blocks of 6: a rigid pose,
+    // a deformation-graph vertex) as fixed-size products, unrolled and vectorised; any other
+    // shape by the generic loops.
+    const bool fixed = (rows == 1 || rows == 3) && cols % 6 == 0 && cols >= 6 && cols <= 24;
+    if (fixed) {
+        switch (rows * 100 + cols) {
+            case 106:
+                fixed_products<1, 6>(J, r, w, local, local_g);
+                break;
+            case 112:
+                fixed_products<1, 12>(J, r, w, local, local_g);
+                break;
+            case 118:
+                fixed_products<1, 18>(J, r, w, local, local_g);
+                break;
+            case 124:
+                fixed_products<1, 24>(J, r, w, local, local_g);
+                break;
+            case 306:
+                fixed_products<3, 6>(J, r, w, local, local_g);
+                break;
+            case 312:
+                fixed_products<3, 12>(J, r, w, local, local_g);
+                break;
+            case 318:
+                fixed_products<3, 18>(J, r, w, local, local_g);
+                break;
+            default:
+                fixed_products<3, 24>(J, r, w, local, local_g);
+        }
+    } else {
+        switch (rows) {
+            case 1:
+                local_products<1>(J, r, w, local, local_g);
+                break;
+            case 2:
+                local_products<2>(J, r, w, local, local_g);
+                break;
+            case 3:
+                local_products<3>(J, r, w, local, local_g);
+                break;
+            case 4:
+                local_products<4>(J, r, w, local, local_g);
+                break;
+            default:
+                local_products<Eigen::Dynamic>(J, r, w, local, local_g);
+        }
     }
     int ca = 0;
     size_t slot = 0;
