@@ -37,19 +37,43 @@ void clip_to_bounds(const Model& model, Eigen::VectorXd& dx) {
 
 }  // namespace
 
-SolverReport minimise(Model& model, const std::vector<Term*>& terms, const SolverConfig& config) {
+struct SolverWorkspace::State {
+    SparsityPattern pattern;
+    NormalEquations equations;
+    LinearSolver solver;
+    int dim;
+    bool sparse;
+    State(const Model& model, const std::vector<Term*>& terms, bool sparse_storage)
+        : pattern(model.layout().blocks()),
+          equations((declare(model, terms, sparse_storage), model.layout()),
+                    sparse_storage ? Storage::Sparse : Storage::Dense,
+                    sparse_storage ? &pattern : nullptr),
+          dim(model.dim()),
+          sparse(sparse_storage) {}
+    int declare(const Model& model, const std::vector<Term*>& terms, bool sparse_storage) {
+        if (sparse_storage) {
+            for (const Term* t : terms) t->declare(model, pattern);
+            pattern.finalise();
+        }
+        return 0;
+    }
+};
+
+SolverWorkspace::SolverWorkspace() = default;
+SolverWorkspace::~SolverWorkspace() = default;
+
+SolverReport minimise(Model& model, const std::vector<Term*>& terms, const SolverConfig& config,
+                      SolverWorkspace* workspace) {
     SolverReport report;
     const int n = model.dim();
-    SparsityPattern pattern(model.layout().blocks());
     const bool sparse =
         config.storage == Storage::Sparse || (config.storage == Storage::Auto && n > kDenseMaxDim);
-    if (sparse) {
-        for (const Term* t : terms) t->declare(model, pattern);
-        pattern.finalise();
-    }
-    NormalEquations equations(model.layout(), sparse ? Storage::Sparse : Storage::Dense,
-                              sparse ? &pattern : nullptr);
-    LinearSolver solver;
+    SolverWorkspace local;
+    SolverWorkspace& ws = workspace ? *workspace : local;
+    if (!ws.state_ || ws.state_->dim != n || ws.state_->sparse != sparse)
+        ws.state_ = std::make_unique<SolverWorkspace::State>(model, terms, sparse);
+    NormalEquations& equations = ws.state_->equations;
+    LinearSolver& solver = ws.state_->solver;
     const Eigen::VectorXd zero = Eigen::VectorXd::Zero(n);
     double lambda = config.lambda;
     bool first = true;

@@ -11,6 +11,7 @@
 /// included) does not rise, lambda / 3; otherwise it undoes the step, lambda x 10, up to
 /// `lm_retries` times. The run stops when Model::step_size(dx) falls below the tolerance, when
 /// no damping lowers the cost, or after max_iterations.
+#include <memory>
 #include <vector>
 
 #include "icp/model.hpp"
@@ -44,8 +45,28 @@ struct SolverReport {
     std::vector<TermReport> terms;      ///< per term, at the final parameters
 };
 
+/// @brief What one problem can reuse from call to call: the sparsity pattern the terms declared,
+/// the normal equations' storage and the sparse symbolic factorisation. Valid while the model's
+/// layout and the terms' coupling stay the same (a schedule of stages over the same terms, the
+/// frames of a sequence); a workspace used with another dimension or storage starts afresh.
+class SolverWorkspace {
+  public:
+    SolverWorkspace();
+    ~SolverWorkspace();
+    SolverWorkspace(const SolverWorkspace&) = delete;
+    SolverWorkspace& operator=(const SolverWorkspace&) = delete;
+
+  private:
+    struct State;
+    std::unique_ptr<State> state_;
+    friend SolverReport minimise(Model&, const std::vector<Term*>&, const SolverConfig&,
+                                 SolverWorkspace*);
+};
+
 /// @brief Minimises sum_t E_t over `model` (see the file comment). Terms are not owned.
+/// `workspace` (optional) carries the pattern and factorisation over to the next call.
 [[nodiscard]] SolverReport minimise(Model& model, const std::vector<Term*>& terms,
-                                    const SolverConfig& config = {});
+                                    const SolverConfig& config = {},
+                                    SolverWorkspace* workspace = nullptr);
 
 }  // namespace vscan::icp

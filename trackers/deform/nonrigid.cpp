@@ -174,7 +174,13 @@ NonRigidResult NonRigidRegistration::register_to(const Target& target,
         solver.max_iterations = config_.iterations;
         solver.tolerance = config_.tolerance;
         solver.storage = icp::Storage::Auto;
-        const icp::SolverReport report = icp::minimise(model, terms, solver);
+        // The terms' coupling is that of the model's points and graph: the same every stage and
+        // frame, unless landmarks or the symmetric term come and go.
+        if (!workspace_ || terms.size() != workspace_terms_) {
+            workspace_ = std::make_unique<icp::SolverWorkspace>();
+            workspace_terms_ = terms.size();
+        }
+        const icp::SolverReport report = icp::minimise(model, terms, solver, workspace_.get());
         StageReport st;
         st.stiffness = stiffness;
         st.iterations = report.iterations;

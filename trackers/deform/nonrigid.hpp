@@ -23,6 +23,7 @@
 
 #include "icp/kernels.hpp"
 #include "icp/point_cloud.hpp"
+#include "icp/solver.hpp"
 #include "io/mesh.hpp"
 #include "trackers/deform/deformation_graph.hpp"
 
@@ -115,6 +116,8 @@ class NonRigidRegistration {
     NonRigidConfig config_;
     double diagonal_ = 0;
     std::unique_ptr<DeformationModel> model_;
+    std::unique_ptr<icp::SolverWorkspace> workspace_;  // pattern and factorisation, kept
+    size_t workspace_terms_ = 0;
 };
 
 /// @brief Vertex positions and unit vertex normals (area-weighted from the faces; none for a
