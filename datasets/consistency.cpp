@@ -174,6 +174,10 @@ SequenceConsistency sequence_consistency(const TumSequence& sequence,
     for (const Trajectory* t : trajectories) {
         auto poses = poses_at(stamps, *t, max_difference);
         poses = {poses.begin() + std::ptrdiff_t(lo), poses.begin() + std::ptrdiff_t(hi)};
+        // The depth is reprojected with the pipeline's (unmirrored) camera: poses in its frame.
+        if (sequence.axis_signs() != Eigen::Vector3d::Ones())
+            for (auto& p : poses)
+                if (p) *p = conjugate_by_axes(*p, sequence.axis_signs());
         ConsistencyResult r = depth_consistency(depth, poses, sequence.intrinsics(), config);
         for (auto& p : r.pairs) {
             p.i += lo;

@@ -25,7 +25,9 @@ constexpr std::array<Preset, 6> kPresets{{
     {"tum-fr1", 517.3, 516.5, 318.6, 255.3, true},
     {"tum-fr2", 520.9, 521.0, 325.1, 249.7, true},
     {"tum-fr3", 535.4, 539.2, 320.1, 247.6, true},
-    {"icl-nuim", 481.20, 480.0, 319.5, 239.5, true},
+    // ICL-NUIM states fy = -480: its camera's y axis points up, and its ground truth is in that
+    // frame (Intrinsics::axis_signs).
+    {"icl-nuim", 481.20, -480.0, 319.5, 239.5, true},
     {"ros-default", 525.0, 525.0, 319.5, 239.5, true},
     {"7scenes", 585.0, 585.0, 320.0, 240.0, false},
 }};
@@ -151,8 +153,10 @@ Intrinsics parse_intrinsics(std::string_view text, int width, int height) {
                                     "fx,fy,cx,cy,width,height), got " +
                                     std::to_string(count));
     }
-    if (values[0] <= 0 || values[1] <= 0) {
-        throw std::invalid_argument("intrinsics " + quoted + ": focal lengths must be positive");
+    if (values[0] == 0 || values[1] == 0) {
+        throw std::invalid_argument("intrinsics " + quoted +
+                                    ": focal lengths must be non-zero (positive, or negative for a "
+                                    "camera whose axis points the other way, as ICL-NUIM's fy)");
     }
     if (count == 6) {
         // Checked as doubles first: a huge value must not overflow the int conversion (UB).

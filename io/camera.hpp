@@ -6,6 +6,7 @@
 #include <string_view>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 namespace vscan {
 
@@ -41,7 +42,31 @@ struct Intrinsics {
         return fx > 0 && fy > 0 && width > 0 && height > 0 && std::isfinite(fx) &&
                std::isfinite(fy) && std::isfinite(cx) && std::isfinite(cy);
     }
+    /// @brief A dataset may state a negative focal length (ICL-NUIM: fy = -480, its camera's y
+    /// axis points up). Such a camera is the pinhole with |fx|, |fy| in a frame whose axes are
+    /// flipped: p_internal = S p_dataset with S = diag(axis_signs()). The pipeline runs on
+    /// unmirrored() and converts its outputs back (poses T = S T' S, points x = S x').
+    [[nodiscard]] Eigen::Vector3d axis_signs() const {
+        return {fx < 0 ? -1.0 : 1.0, fy < 0 ? -1.0 : 1.0, 1.0};
+    }
+    [[nodiscard]] Intrinsics unmirrored() const {
+        Intrinsics k = *this;
+        k.fx = std::abs(fx);
+        k.fy = std::abs(fy);
+        return k;
+    }
 };
+
+/// @brief A pose of the flipped internal frame in the dataset's frame and back: T = S T' S (a
+/// proper rotation again, S = diag(signs) being its own inverse).
+inline Eigen::Isometry3d conjugate_by_axes(const Eigen::Isometry3d& T,
+                                           const Eigen::Vector3d& signs) {
+    Eigen::Isometry3d out = T;
+    const Eigen::Matrix3d S = signs.asDiagonal();
+    out.linear() = S * T.linear() * S;
+    out.translation() = S * T.translation();
+    return out;
+}
 
 /// Named presets: tum-fr1, tum-fr2, tum-fr3, icl-nuim, ros-default, 7scenes.
 std::optional<Intrinsics> camera_preset(std::string_view name);

@@ -208,7 +208,7 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
 
     // Camera: explicit intrinsics, else a named preset, else the directory name, else tum-fr1.
     if (options_.intrinsics) {
-        if (!options_.intrinsics->is_valid()) {
+        if (!options_.intrinsics->unmirrored().is_valid()) {
             throw std::invalid_argument("intrinsics for '" + directory_ + "' are not valid");
         }
         intrinsics_ = *options_.intrinsics;
@@ -233,6 +233,11 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
             camera_name_ = "tum-fr1 (default)";
         }
     }
+
+    // A negative focal length flips that axis of the camera frame: the pipeline works on the
+    // unmirrored pinhole, and the outputs are converted back (axis_signs()).
+    axis_signs_ = intrinsics_.axis_signs();
+    intrinsics_ = intrinsics_.unmirrored();
 
     const fs::path dir(directory_);
     const std::string associations = (dir / "associations.txt").string();

@@ -66,7 +66,12 @@ class TumSequence {
     TumSequence(const std::string& directory, const SequenceOptions& options = {});
 
     [[nodiscard]] size_t size() const { return entries_.size(); }
+    /// The camera as the pipeline uses it: focal lengths positive (see axis_signs()).
     [[nodiscard]] const Intrinsics& intrinsics() const { return intrinsics_; }
+    /// (sign fx, sign fy, 1) of the stated camera: where an axis is flipped (ICL-NUIM's y), the
+    /// pipeline's frame is S = diag(signs) times the dataset's, and its poses and points are
+    /// converted back with conjugate_by_axes / S x on output.
+    [[nodiscard]] const Eigen::Vector3d& axis_signs() const { return axis_signs_; }
     [[nodiscard]] const std::string& camera_name() const { return camera_name_; }
     /// Colour registered to depth, by the camera (camera_color_registered; custom: true).
     [[nodiscard]] bool color_registered() const { return color_registered_; }
@@ -88,6 +93,7 @@ class TumSequence {
     std::string directory_;
     SequenceOptions options_;
     Intrinsics intrinsics_;
+    Eigen::Vector3d axis_signs_ = Eigen::Vector3d::Ones();
     std::string camera_name_;
     bool color_registered_ = true;
     std::vector<FrameEntry> entries_;

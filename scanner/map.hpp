@@ -37,6 +37,9 @@ struct MapExportOptions {
     float mesh_min_weight = 2.0f;  ///< marching cubes drops surface seen fewer times
     bool write_map = true;         ///< the backend's native file(s)
     bool write_mesh = true;        ///< mesh.ply + mesh.glb
+    /// The mesh is written in the frame diag(axis_signs) x (a camera stating a negative focal
+    /// length: TumSequence::axis_signs); the native map files stay in the pipeline's frame.
+    float axis_signs[3] = {1, 1, 1};
 };
 
 struct MapExportResult {

@@ -340,8 +340,14 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
     for (int k = 0; k < kStageCount; ++k)
         if (stage_count[k]) s.mean_ms[k] /= double(stage_count[k]);
 
-    write_trajectory((out / "trajectory.txt").string(), scanner.trajectory());
+    // Outputs in the dataset's own camera frame (a negative focal length flips an axis).
+    const Eigen::Vector3d signs = sequence.axis_signs();
+    Trajectory trajectory = scanner.trajectory();
+    if (signs != Eigen::Vector3d::Ones())
+        for (auto& p : trajectory) p.T_world_camera = conjugate_by_axes(p.T_world_camera, signs);
+    write_trajectory((out / "trajectory.txt").string(), trajectory);
     MapExportOptions mo;
+    for (int k = 0; k < 3; ++k) mo.axis_signs[k] = float(signs[k]);
     mo.output_dir = options.output_dir;
     mo.mesh_min_weight = options.mesh_min_weight;
     mo.write_map = options.write_map;

@@ -583,7 +583,9 @@ MapExportResult SurfelMap::export_to(const MapExportOptions& options) const {
         r.files.insert(r.files.end(), {"surfels.ply", "surfels.glb"});
     }
     if (options.write_mesh) {
-        const TriMesh mesh = fuse_into_volume().extract_mesh(options.mesh_min_weight);
+        TriMesh mesh = fuse_into_volume().extract_mesh(options.mesh_min_weight);
+        if (options.axis_signs[0] != 1 || options.axis_signs[1] != 1 || options.axis_signs[2] != 1)
+            mesh = mirrored(mesh, options.axis_signs);
         r.mesh_vertices = mesh.n_vertices();
         r.mesh_faces = mesh.n_faces();
         write_ply((dir / "mesh.ply").string(), mesh);

@@ -54,7 +54,9 @@ MapExportResult TsdfMap::export_to(const MapExportOptions& options) const {
     const std::filesystem::path out(options.output_dir);
     MapExportResult r;
     if (options.write_mesh) {
-        const TriMesh mesh = volume_.extract_mesh(options.mesh_min_weight);
+        TriMesh mesh = volume_.extract_mesh(options.mesh_min_weight);
+        if (options.axis_signs[0] != 1 || options.axis_signs[1] != 1 || options.axis_signs[2] != 1)
+            mesh = mirrored(mesh, options.axis_signs);
         r.mesh_vertices = mesh.n_vertices();
         r.mesh_faces = mesh.n_faces();
         write_ply((out / "mesh.ply").string(), mesh);

@@ -17,7 +17,7 @@ void expect_preset(const char* name, double fx, double fy, double cx, double cy)
     EXPECT_DOUBLE_EQ(k->cy, cy) << name;
     EXPECT_EQ(k->width, 640) << name;
     EXPECT_EQ(k->height, 480) << name;
-    EXPECT_TRUE(k->is_valid()) << name;
+    EXPECT_TRUE(k->unmirrored().is_valid()) << name;
 }
 
 /// The message of the std::invalid_argument parse_intrinsics throws ("" if none).
@@ -36,7 +36,7 @@ TEST(Camera, Presets) {
     expect_preset("tum-fr1", 517.3, 516.5, 318.6, 255.3);
     expect_preset("tum-fr2", 520.9, 521.0, 325.1, 249.7);
     expect_preset("tum-fr3", 535.4, 539.2, 320.1, 247.6);
-    expect_preset("icl-nuim", 481.20, 480.0, 319.5, 239.5);
+    expect_preset("icl-nuim", 481.20, -480.0, 319.5, 239.5);
     expect_preset("ros-default", 525, 525, 319.5, 239.5);
     expect_preset("7scenes", 585, 585, 320, 240);
     EXPECT_FALSE(camera_preset("tum-fr4"));
@@ -89,7 +89,12 @@ TEST(Camera, ParseIntrinsicsErrorsNameTheValue) {
     EXPECT_NE(parse_error("nan,525,319.5,239.5").find("'nan'"), std::string::npos);
     EXPECT_NE(parse_error("inf,525,319.5,239.5").find("'inf'"), std::string::npos);
     EXPECT_NE(parse_error("0,525,319.5,239.5").find("positive"), std::string::npos);
-    EXPECT_NE(parse_error("525,-525,319.5,239.5").find("positive"), std::string::npos);
+    EXPECT_NE(parse_error("525,0,319.5,239.5").find("non-zero"), std::string::npos);
+    // A negative focal length is a camera with that axis flipped (ICL-NUIM's fy).
+    const Intrinsics m = parse_intrinsics("525,-525,319.5,239.5");
+    EXPECT_EQ(m.axis_signs(), Eigen::Vector3d(1, -1, 1));
+    EXPECT_TRUE(m.unmirrored().is_valid());
+    EXPECT_EQ(m.unmirrored().fy, 525.0);
     EXPECT_NE(parse_error("525,525,319.5").find("4"), std::string::npos);
     EXPECT_NE(parse_error("525,525,319.5,239.5,1").find("4"), std::string::npos);
     EXPECT_NE(parse_error("525,,319.5,239.5").find("not a number"), std::string::npos);

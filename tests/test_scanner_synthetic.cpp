@@ -2,6 +2,8 @@
 // ground truth (trajectory and mesh).
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -10,7 +12,10 @@
 
 #include "datasets/evaluate.hpp"
 #include "datasets/synth.hpp"
+#include "io/camera.hpp"
+#include "io/image_io.hpp"
 #include "io/mesh_io.hpp"
+#include "io/trajectory.hpp"
 #include "scanner/scan.hpp"
 #include "synth_cache.hpp"
 
@@ -120,4 +125,85 @@ TEST(SynthScan, UnregisteredColourTurnsThePhotometricTermOff) {
         EXPECT_EQ(w.find("not registered"), std::string::npos) << w;
     const auto [tum_default, tum_default_report] = run("tum-fr1", "synth_3_tumfr1_default");
     EXPECT_EQ(tum_default_report["color_weight"].get<double>(), double(config.icp.color_weight));
+}
+
+namespace {
+
+template <class T>
+Image<T> flipped_rows(const Image<T>& im) {
+    Image<T> out = im;  // sized and filled: every pixel is overwritten below
+    for (int v = 0; v < im.height; ++v)
+        for (int u = 0; u < im.width; ++u) out(u, v) = im(u, im.height - 1 - v);
+    return out;
+}
+
+}  // namespace
+
+// ICL-NUIM states fy < 0: its images are those of a camera whose y axis points up, and its
+// ground truth is in that frame. The synthetic sequence with every image flipped upside down is
+// such a sequence exactly: intrinsics (fx, -fy, cx, H - 1 - cy) and the same ground truth. Its
+// scan must come out in the dataset's frame: the original scan's accuracy, not a mirror image.
+TEST(SynthScan, NegativeFocalLengthGivesTheDatasetsFrame) {
+    datasets::SynthConfig synth;
+    synth.frames = 60;
+    synth.seed = 1;
+    const fs::path seq = test_util::cached_synthetic_sequence("synth_60", synth);
+    const fs::path flipped =
+        fs::path(VSCAN_BINARY_DIR) / "test_out" / ("synth_flipped_" + std::to_string(::getpid()));
+    fs::remove_all(flipped);
+    fs::create_directories(flipped / "depth");
+    fs::create_directories(flipped / "rgb");
+    for (const char* list : {"depth.txt", "rgb.txt", "groundtruth.txt"})
+        fs::copy_file(seq / list, flipped / list);
+    for (const auto& e : fs::directory_iterator(seq / "depth"))
+        write_png16((flipped / "depth" / e.path().filename()).string(),
+                    flipped_rows(read_png16(e.path().string())));
+    for (const auto& e : fs::directory_iterator(seq / "rgb"))
+        write_rgb_png((flipped / "rgb" / e.path().filename()).string(),
+                      flipped_rows(read_rgb(e.path().string())));
+
+    const Intrinsics K = synth.K;
+    char text[160];
+    std::snprintf(text, sizeof text, "%.10g,%.10g,%.10g,%.10g,%d,%d", K.fx, -K.fy, K.cx,
+                  K.height - 1 - K.cy, K.width, K.height);
+    const auto scan = [&](const fs::path& dir, const std::string& intrinsics,
+                          const std::string& name) {
+        SequenceOptions so;
+        so.intrinsics = parse_intrinsics(intrinsics);
+        so.max_frames = 30;
+        scanner::ScanOptions opt;
+        opt.output_dir = (fs::path(VSCAN_BINARY_DIR) / "test_out" / name).string();
+        opt.write_map = false;
+        const TumSequence sequence(dir.string(), so);
+        (void)scanner::scan_sequence(sequence, scanner::ScanConfig{}, opt);
+        const Trajectory est =
+            read_trajectory((fs::path(opt.output_dir) / "trajectory.txt").string());
+        return std::make_pair(eval::compute_ate(sequence.groundtruth(), est).error.rmse,
+                              read_mesh((fs::path(opt.output_dir) / "mesh.ply").string()));
+    };
+    char plain[160];
+    std::snprintf(plain, sizeof plain, "%.10g,%.10g,%.10g,%.10g,%d,%d", K.fx, K.fy, K.cx, K.cy,
+                  K.width, K.height);
+    const auto [ate, mesh] = scan(seq, plain, "synth_30_upright");
+    const auto [ate_flipped, mesh_flipped] = scan(flipped, text, "synth_30_flipped");
+    EXPECT_LT(ate, 0.01);
+    EXPECT_LT(ate_flipped, 0.01);
+    EXPECT_NEAR(ate_flipped, ate, 0.002);
+    // The mesh too is in the dataset's frame: the same bounding box as the upright scan's.
+    const auto box = [](const TriMesh& m) {
+        Eigen::Vector3f lo = Eigen::Vector3f::Constant(INFINITY), hi = -lo;
+        for (auto v : m.vertices()) {
+            const auto& p = m.point(v);
+            lo = lo.cwiseMin(Eigen::Vector3f(p[0], p[1], p[2]));
+            hi = hi.cwiseMax(Eigen::Vector3f(p[0], p[1], p[2]));
+        }
+        return std::make_pair(lo, hi);
+    };
+    const auto [lo, hi] = box(mesh);
+    const auto [lo_f, hi_f] = box(mesh_flipped);
+    EXPECT_LT((lo - lo_f).norm(), 0.03f) << lo.transpose() << " vs " << lo_f.transpose();
+    EXPECT_LT((hi - hi_f).norm(), 0.03f) << hi.transpose() << " vs " << hi_f.transpose();
+    EXPECT_NEAR(double(mesh_flipped.n_faces()), double(mesh.n_faces()),
+                0.02 * double(mesh.n_faces()));
+    fs::remove_all(flipped);
 }

@@ -49,6 +49,7 @@ bool is_mesh_file(const fs::path& p) {
 
 /// Depth pixels back-projected to points (camera frame, metres), normals by PCA.
 deform::Target depth_target(const DepthImage& depth, const Intrinsics& K, const std::string& name) {
+    // Intrinsics::backproject holds for negative focal lengths too (a flipped axis).
     if (depth.width != K.width || depth.height != K.height)
         throw std::invalid_argument("'" + name + "' is " + std::to_string(depth.width) + "x" +
                                     std::to_string(depth.height) + ", the intrinsics say " +
@@ -241,6 +242,15 @@ int run_pair(const DeformArgs& a) {
     return 0;
 }
 
+/// The camera as the sequence states it (a negative focal length kept): depth points in the
+/// dataset's own camera frame, where its templates live.
+Intrinsics stated_camera(const TumSequence& sequence) {
+    Intrinsics K = sequence.intrinsics();
+    K.fx *= sequence.axis_signs().x();
+    K.fy *= sequence.axis_signs().y();
+    return K;
+}
+
 /// The frames of a sequence folder: a TUM-layout depth sequence (depth.txt) or meshes in name
 /// order.
 struct Frames {
@@ -291,8 +301,9 @@ int run_sequence(const DeformArgs& a) {
         nlohmann::json row = {{"frame", k}, {"name", stem}};
         try {
             const deform::Target target =
-                frames.tum ? depth_target(frames.tum->load_depth(k), frames.tum->intrinsics(), name)
-                           : deform::make_target(read_mesh(name));
+                frames.tum
+                    ? depth_target(frames.tum->load_depth(k), stated_camera(*frames.tum), name)
+                    : deform::make_target(read_mesh(name));
             const deform::NonRigidResult r = reg.register_to(target, {});
             const fs::path out = fs::path(a.output) / "frames" / (stem + ".ply");
             write_mesh(out.string(), deformed_mesh(source, r));

@@ -48,39 +48,44 @@ Command add_synth_command(CLI::App& app) {
     c->add_flag("--no-noise", a->no_noise,
                 "Exact depth and colour: no sensor noise, dropouts or shadows (range 0.4-4.5 m)");
     c->add_flag("-q,--quiet", a->quiet, "No progress on stderr");
-    return {c, [a] {
-                datasets::SynthConfig config;
-                config.frames = a->frames;
-                config.seed = a->seed;
-                config.speed = a->speed;
-                config.noise.enabled = !a->no_noise;
-                const auto K = camera_preset(a->camera);
-                if (!K)
-                    throw std::invalid_argument("unknown camera preset '" + a->camera +
-                                                "' (known: " + camera_preset_names() + ")");
-                config.K = *K;
-                const auto start = std::chrono::steady_clock::now();
-                std::function<void(int, int)> progress;
-                if (!a->quiet) {
-                    std::fprintf(stderr, "synth: building the room (seed %u)...\n", a->seed);
-                    progress = [start](int done, int total) {
-                        const double s =
-                            std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-                                .count();
-                        std::fprintf(stderr, "\rsynth: frame %d/%d  %5.1f frames/s ", done, total,
-                                     done / std::max(s, 1e-9));
-                        std::fflush(stderr);
-                    };
-                }
-                const auto s = datasets::write_synthetic_sequence(a->directory, config, progress);
-                if (!a->quiet) std::fprintf(stderr, "\n");
-                std::printf(
-                    "%s: %d frames (%.1f s of camera time), path %.2f m, %zu triangles, "
-                    "%.1f %% pixels with depth, written in %.1f s\n",
-                    a->directory.c_str(), s.frames, s.duration, s.path_length, s.triangles,
-                    100.0 * s.valid_fraction, s.seconds);
-                return 0;
-            }};
+    return {
+        c, [a] {
+            datasets::SynthConfig config;
+            config.frames = a->frames;
+            config.seed = a->seed;
+            config.speed = a->speed;
+            config.noise.enabled = !a->no_noise;
+            const auto K = camera_preset(a->camera);
+            if (!K)
+                throw std::invalid_argument("unknown camera preset '" + a->camera +
+                                            "' (known: " + camera_preset_names() + ")");
+            if (K->axis_signs() != Eigen::Vector3d::Ones())
+                throw std::invalid_argument("camera preset '" + a->camera +
+                                            "' states a negative focal length; vscan synth renders "
+                                            "upright pinhole cameras only (use e.g. tum-fr1)");
+            config.K = *K;
+            const auto start = std::chrono::steady_clock::now();
+            std::function<void(int, int)> progress;
+            if (!a->quiet) {
+                std::fprintf(stderr, "synth: building the room (seed %u)...\n", a->seed);
+                progress = [start](int done, int total) {
+                    const double s =
+                        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+                            .count();
+                    std::fprintf(stderr, "\rsynth: frame %d/%d  %5.1f frames/s ", done, total,
+                                 done / std::max(s, 1e-9));
+                    std::fflush(stderr);
+                };
+            }
+            const auto s = datasets::write_synthetic_sequence(a->directory, config, progress);
+            if (!a->quiet) std::fprintf(stderr, "\n");
+            std::printf(
+                "%s: %d frames (%.1f s of camera time), path %.2f m, %zu triangles, "
+                "%.1f %% pixels with depth, written in %.1f s\n",
+                a->directory.c_str(), s.frames, s.duration, s.path_length, s.triangles,
+                100.0 * s.valid_fraction, s.seconds);
+            return 0;
+        }};
 }
 
 }  // namespace vscan::cli

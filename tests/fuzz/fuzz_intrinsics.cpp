@@ -11,10 +11,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     const std::string_view text(reinterpret_cast<const char*>(data), size);
     try {
         const Intrinsics k = parse_intrinsics(text);
-        if (!k.is_valid()) fuzz::fail("accepted intrinsics are not valid");
+        if (!k.unmirrored().is_valid()) fuzz::fail("accepted intrinsics are not valid");
         if (k.width > kMaxImageSide || k.height > kMaxImageSide) fuzz::fail("size over bound");
         // What level() makes of them stays usable down a 3-level pyramid.
-        if (k.level(2).fx <= 0) fuzz::fail("pyramid level lost its focal length");
+        if (k.unmirrored().level(2).fx <= 0) fuzz::fail("pyramid level lost its focal length");
     } catch (const std::invalid_argument& e) {
         fuzz::require_named(e.what(), "intrinsics");
     }
