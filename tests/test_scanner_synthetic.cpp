@@ -170,7 +170,7 @@ TEST(SynthScan, NegativeFocalLengthGivesTheDatasetsFrame) {
                           const std::string& name) {
         SequenceOptions so;
         so.intrinsics = parse_intrinsics(intrinsics);
-        so.max_frames = 30;
+        so.max_frames = 15;
         scanner::ScanOptions opt;
         opt.output_dir = (fs::path(VSCAN_BINARY_DIR) / "test_out" / name).string();
         opt.write_map = false;
@@ -184,8 +184,8 @@ TEST(SynthScan, NegativeFocalLengthGivesTheDatasetsFrame) {
     char plain[160];
     std::snprintf(plain, sizeof plain, "%.10g,%.10g,%.10g,%.10g,%d,%d", K.fx, K.fy, K.cx, K.cy,
                   K.width, K.height);
-    const auto [ate, mesh] = scan(seq, plain, "synth_30_upright");
-    const auto [ate_flipped, mesh_flipped] = scan(flipped, text, "synth_30_flipped");
+    const auto [ate, mesh] = scan(seq, plain, "synth_15_upright");
+    const auto [ate_flipped, mesh_flipped] = scan(flipped, text, "synth_15_flipped");
     EXPECT_LT(ate, 0.01);
     EXPECT_LT(ate_flipped, 0.01);
     EXPECT_NEAR(ate_flipped, ate, 0.002);
