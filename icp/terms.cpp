@@ -99,6 +99,28 @@ bool normals_compatible(const DataTermConfig& c, const Eigen::Vector3d& a,
     return a.dot(b) >= std::cos(c.max_normal_angle_deg * M_PI / 180.0);
 }
 
+/// The rows of every weighted match, each on its model point (MatchState::model_index).
+void linearise_matches(const DataTermConfig& c, double weight,
+                       const std::vector<MatchState>& matches, const Model& model,
+                       NormalEquations& equations) {
+    equations.accumulate(matches.size(), [&](size_t k, NormalEquations& eq) {
+        const MatchState& s = matches[k];
+        if (s.weight <= 0) return;
+        thread_local PointJacobian J;
+        model.jacobian(size_t(s.model_index), J);
+        add_match(c, weight, s, model.point(size_t(s.model_index)), J, eq);
+    });
+}
+
+/// weight x sum of the weighted matches' costs at the model's current points.
+double matches_cost(const DataTermConfig& c, double weight, const std::vector<MatchState>& matches,
+                    const Model& model) {
+    return weight * deterministic_sum(matches.size(), [&](size_t k) {
+               const MatchState& s = matches[k];
+               return s.weight > 0 ? match_cost(c, s, model.point(size_t(s.model_index))) : 0.0;
+           });
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -146,21 +168,11 @@ void PointToTargetTerm::update(const Model& model) {
 }
 
 void PointToTargetTerm::linearise(const Model& model, NormalEquations& equations) const {
-    equations.accumulate(matches_.size(), [&](size_t k, NormalEquations& eq) {
-        const MatchState& s = matches_[k];
-        if (s.weight <= 0) return;
-        thread_local PointJacobian J;
-        const size_t i = model_point(k);
-        model.jacobian(i, J);
-        add_match(config_, weight_, s, model.point(i), J, eq);
-    });
+    linearise_matches(config_, weight_, matches_, model, equations);
 }
 
 double PointToTargetTerm::cost(const Model& model, const Eigen::VectorXd&) const {
-    return weight_ * deterministic_sum(matches_.size(), [&](size_t k) {
-               const MatchState& s = matches_[k];
-               return s.weight > 0 ? match_cost(config_, s, model.point(model_point(k))) : 0.0;
-           });
+    return matches_cost(config_, weight_, matches_, model);
 }
 
 TermReport PointToTargetTerm::report(const Model& model) const {
@@ -217,21 +229,11 @@ void TargetToModelTerm::update(const Model& model) {
 }
 
 void TargetToModelTerm::linearise(const Model& model, NormalEquations& equations) const {
-    equations.accumulate(matches_.size(), [&](size_t k, NormalEquations& eq) {
-        const MatchState& s = matches_[k];
-        if (s.weight <= 0) return;
-        thread_local PointJacobian J;
-        model.jacobian(size_t(s.model_index), J);
-        add_match(config_, weight_, s, model.point(size_t(s.model_index)), J, eq);
-    });
+    linearise_matches(config_, weight_, matches_, model, equations);
 }
 
 double TargetToModelTerm::cost(const Model& model, const Eigen::VectorXd&) const {
-    return weight_ * deterministic_sum(matches_.size(), [&](size_t k) {
-               const MatchState& s = matches_[k];
-               return s.weight > 0 ? match_cost(config_, s, model.point(size_t(s.model_index)))
-                                   : 0.0;
-           });
+    return matches_cost(config_, weight_, matches_, model);
 }
 
 TermReport TargetToModelTerm::report(const Model& model) const {

@@ -41,7 +41,7 @@ struct MatchState {
     Eigen::Vector3d n = Eigen::Vector3d::Zero();
     float weight = 0;
     float residual = -1;
-    int model_index = -1;  ///< TargetToModelTerm: the model point matched
+    int model_index = -1;  ///< the model point the match's rows are on
 };
 
 /// @brief Model points to a fixed target (the source-to-target ICP term).

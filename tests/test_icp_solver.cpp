@@ -106,24 +106,11 @@ TEST(RigidModel, JacobianMatchesFiniteDifferences) {
     T.translation() = Eigen::Vector3d(0.2, -0.1, 0.5);
     RigidModel model(points, T);
     PointJacobian J;
-    const double h = 1e-6;
     for (size_t i = 0; i < points.size(); ++i) {
         model.jacobian(i, J);
         ASSERT_EQ(J.blocks, std::vector<int>{0});
-        for (int j = 0; j < 6; ++j) {
-            const std::vector<double> saved = model.state();
-            Eigen::VectorXd dx = Eigen::VectorXd::Zero(6);
-            dx(j) = h;
-            model.retract(dx);
-            const Eigen::Vector3d plus = model.point(i);
-            model.set_state(saved);
-            model.retract(-dx);
-            const Eigen::Vector3d minus = model.point(i);
-            model.set_state(saved);
-            EXPECT_LT(((plus - minus) / (2 * h) - J.J.col(j)).norm(), 1e-7)
-                << "point " << i << " column " << j;
-        }
     }
+    test_util::expect_jacobian_matches(model, {0, 1, 2}, 1e-6, 1e-7);
 }
 
 TEST(Terms, GradientsMatchFiniteDifferences) {
