@@ -11,6 +11,7 @@
 #include "icp/registration.hpp"
 #include "io/mesh_io.hpp"
 #include "raycast/mesh_correspondence.hpp"
+#include "run_command.hpp"
 #include "temp_dir.hpp"
 
 namespace vscan {
@@ -20,14 +21,7 @@ const std::string kVscan = VSCAN_BINARY_DIR "/tools/vscan";
 
 /// Runs a command, returns its exit code and stdout (stderr appended with 2>&1 by the caller).
 int run(const std::string& cmd, std::string* out = nullptr) {
-    FILE* pipe = popen(cmd.c_str(), "r");
-    if (!pipe) return -1;
-    std::string text;
-    char buf[4096];
-    while (size_t n = fread(buf, 1, sizeof buf, pipe)) text.append(buf, n);
-    const int status = pclose(pipe);
-    if (out) *out = text;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return test_util::run_command(cmd, out);
 }
 
 /// A lumpy sphere as a triangle mesh (latitude-longitude grid), optionally moved by T.

@@ -13,6 +13,7 @@
 #include "io/image_io.hpp"
 #include "io/mesh_io.hpp"
 #include "raycast/mesh_raycast.hpp"
+#include "run_command.hpp"
 #include "temp_dir.hpp"
 
 namespace vscan {
@@ -24,15 +25,9 @@ using test_util::tube;
 
 const std::string kVscan = VSCAN_BINARY_DIR "/tools/vscan";
 
+/// Runs a command; its exit code, and stdout and stderr together in `out`.
 int run(const std::string& cmd, std::string* out = nullptr) {
-    FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
-    if (!pipe) return -1;
-    std::string text;
-    char buf[4096];
-    while (size_t n = fread(buf, 1, sizeof buf, pipe)) text.append(buf, n);
-    const int status = pclose(pipe);
-    if (out) *out = text;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    return test_util::run_command(cmd + " 2>&1", out);
 }
 
 /// Per-vertex RMSE of `result` against `truth` as a fraction of truth's bounding-box diagonal.
