@@ -77,6 +77,19 @@ size_t KdTreeSearch::knn(const Eigen::Vector3f& query, size_t k, unsigned* indic
     return impl_->tree->knnSearch(query.data(), k, indices, dist_sq);
 }
 
+size_t KdTreeSearch::within(const Eigen::Vector3f& query, float radius,
+                            std::vector<unsigned>& out) const {
+    out.clear();
+    if (impl_->cloud.empty()) return 0;
+    std::vector<std::pair<unsigned, float>> found;  // nanoflann's L2 metric: squared radius
+    nanoflann::SearchParams params;
+    params.sorted = false;
+    impl_->tree->radiusSearch(query.data(), radius * radius, found, params);
+    out.reserve(found.size());
+    for (const auto& f : found) out.push_back(f.first);
+    return out.size();
+}
+
 const PointCloud& KdTreeSearch::cloud() const { return impl_->cloud; }
 
 }  // namespace vscan::icp

@@ -9,6 +9,7 @@
 /// image-shaped model: it projects the point into the model camera instead of searching, and
 /// is kept inline there because the frame-rate loop vectorises it.
 #include <memory>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -55,6 +56,9 @@ class KdTreeSearch final : public CorrespondenceSearch {
     /// @brief Indices and squared distances of the k nearest target points, nearest first;
     /// returns how many were found (fewer than k for a small cloud).
     size_t knn(const Eigen::Vector3f& query, size_t k, unsigned* indices, float* dist_sq) const;
+    /// @brief Indices of the target points within `radius` of `query` (any order); `out` is
+    /// cleared first. Returns how many.
+    size_t within(const Eigen::Vector3f& query, float radius, std::vector<unsigned>& out) const;
     [[nodiscard]] const PointCloud& cloud() const;
 
   private:

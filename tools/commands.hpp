@@ -25,5 +25,7 @@ Command add_flow_command(CLI::App& app);
 Command add_align_command(CLI::App& app);
 Command add_deform_command(CLI::App& app);
 Command add_deform_bench_command(CLI::App& app);
+Command add_articulate_command(CLI::App& app);
+Command add_articulate_bench_command(CLI::App& app);
 
 }  // namespace vscan::cli

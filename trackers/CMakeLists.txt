@@ -1,2 +1,3 @@
 # One library per tracker, each on the registration core (icp/).
 add_subdirectory(deform)
+add_subdirectory(articulate)

@@ -311,6 +311,17 @@ void DeformationModel::apply_rigid(const Eigen::Isometry3d& T) {
     update();
 }
 
+void DeformationModel::set_node_motions(const std::vector<Eigen::Isometry3d>& motions) {
+    if (motions.size() != R_.size())
+        throw std::invalid_argument("set_node_motions: " + std::to_string(motions.size()) +
+                                    " motions for " + std::to_string(R_.size()) + " nodes");
+    for (size_t j = 0; j < R_.size(); ++j) {
+        R_[j] = motions[j].linear();
+        t_[j] = motions[j] * graph_.nodes[j] - graph_.nodes[j];
+    }
+    update();
+}
+
 // ---------------------------------------------------------------------------------------------
 Eigen::Vector3d GraphSmoothnessTerm::residual(int j, int k) const {
     const auto& g = model_->graph().nodes;

@@ -72,6 +72,9 @@ class DeformationModel final : public icp::Model {
     }
     /// @brief Applies one rigid motion to every node (R_j <- R R_j, g_j + t_j <- T (g_j + t_j)).
     void apply_rigid(const Eigen::Isometry3d& T);
+    /// @brief Sets every node's motion: node j moves rigidly by motions[j] (R_j = its rotation,
+    /// g_j + t_j = motions[j] g_j), e.g. the part motions of an articulated registration.
+    void set_node_motions(const std::vector<Eigen::Isometry3d>& motions);
     [[nodiscard]] const std::vector<Eigen::Vector3d>& moved() const { return moved_; }
 
   private:

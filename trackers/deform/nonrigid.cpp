@@ -106,6 +106,16 @@ NonRigidRegistration::~NonRigidRegistration() = default;
 
 const DeformationModel& NonRigidRegistration::model() const { return *model_; }
 
+void NonRigidRegistration::initialise(const std::vector<Eigen::Isometry3d>& vertex_motions) {
+    if (vertex_motions.size() != model_->size())
+        throw std::invalid_argument("initialise: " + std::to_string(vertex_motions.size()) +
+                                    " motions for " + std::to_string(model_->size()) +
+                                    " vertices");
+    std::vector<Eigen::Isometry3d> nodes;
+    for (int v : model_->graph().node_vertex) nodes.push_back(vertex_motions[size_t(v)]);
+    model_->set_node_motions(nodes);
+}
+
 NonRigidResult NonRigidRegistration::register_to(const Target& target,
                                                  const std::vector<Landmark>& landmarks,
                                                  const Progress& progress) {

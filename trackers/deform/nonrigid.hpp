@@ -110,6 +110,10 @@ class NonRigidRegistration {
                                const Progress& progress = {});
 
     [[nodiscard]] const DeformationModel& model() const;
+    /// @brief Starts from a given motion of each source vertex (the part motions of an
+    /// articulated registration): every node takes the motion of the vertex it sits on.
+    /// Throws std::invalid_argument unless there is one motion per source vertex.
+    void initialise(const std::vector<Eigen::Isometry3d>& vertex_motions);
     [[nodiscard]] double diagonal() const { return diagonal_; }
 
   private:

@@ -1,0 +1,60 @@
+#pragma once
+/// @brief The options of articulated registration (articulate::ArticulateConfig), shared by
+/// `vscan articulate` and `vscan articulate-bench` so that both read the same names and defaults.
+#include <CLI/CLI.hpp>
+
+#include "trackers/articulate/articulate.hpp"
+
+namespace vscan::cli {
+
+inline void add_articulate_options(CLI::App* c, articulate::ArticulateConfig& a) {
+    const std::string g = "Articulated registration";
+    c->add_option("--samples", a.features.samples, "Samples per shape (farthest-point)")
+        ->capture_default_str()
+        ->check(CLI::Range(20, 100000))
+        ->group(g);
+    c->add_option("--spin-radius", a.features.spin_radius,
+                  "Spin-image support radius, fraction of SOURCE's bounding-box diagonal")
+        ->capture_default_str()
+        ->check(CLI::Range(1e-3, 1.0))
+        ->group(g);
+    c->add_option("--matches", a.sampling.matches_per_point,
+                  "Spin-image matches per sample that each give two motions")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 100))
+        ->group(g);
+    c->add_option("--bandwidth", a.bandwidth,
+                  "Mean-shift bandwidth in the motion space, fraction of the diagonal")
+        ->capture_default_str()
+        ->check(CLI::Range(1e-4, 1.0))
+        ->group(g);
+    c->add_option("--modes", a.max_labels, "Strongest motion modes kept as candidate parts")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1000))
+        ->group(g);
+    c->add_option("--truncation", a.truncation,
+                  "Data-term truncation tau (missing data), fraction of the diagonal")
+        ->capture_default_str()
+        ->check(CLI::Range(1e-4, 1.0))
+        ->group(g);
+    c->add_option("--smoothness", a.smoothness, "Weight of the edge-length smoothness term")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber)
+        ->group(g);
+    c->add_option("--consistency", a.consistency,
+                  "Weight of the symmetric consistency term (source and target labels agree)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber)
+        ->group(g);
+    c->add_option("--min-part", a.min_part, "Smallest part, share of the source's samples")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 0.5))
+        ->group(g);
+    c->add_option("--joint-weight", a.joint_weight,
+                  "Weight of the joint term in the per-part refinement")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber)
+        ->group(g);
+}
+
+}  // namespace vscan::cli

@@ -1,0 +1,314 @@
+#include "trackers/articulate/articulate.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <numeric>
+#include <stdexcept>
+
+#include <tbb/parallel_for.h>
+
+#include "icp/correspondence.hpp"
+#include "icp/terms.hpp"
+#include "trackers/articulate/piecewise_rigid.hpp"
+
+namespace vscan::articulate {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) {
+    return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+icp::PointCloud sample_cloud(const Shape& s) {
+    icp::PointCloud c;
+    for (int i : s.samples) {
+        c.points.push_back(s.cloud.points[size_t(i)]);
+        c.normals.push_back(s.cloud.normals[size_t(i)]);
+    }
+    return c;
+}
+
+/// Unique k-nearest-neighbour edges (i < j) among a shape's samples, no longer than `max_len`.
+std::vector<LabellingProblem::Edge> sample_edges(const icp::KdTreeSearch& samples, int k,
+                                                 double max_len, int offset) {
+    std::vector<LabellingProblem::Edge> edges;
+    const auto& pts = samples.cloud().points;
+    std::vector<unsigned> idx(size_t(k) + 1);
+    std::vector<float> d2(size_t(k) + 1);
+    for (size_t i = 0; i < pts.size(); ++i) {
+        const size_t n = samples.knn(pts[i], size_t(k) + 1, idx.data(), d2.data());
+        for (size_t r = 0; r < n; ++r) {
+            const unsigned j = idx[r];
+            if (j == i || double(d2[r]) > max_len * max_len) continue;
+            edges.push_back({int(std::min<size_t>(i, j)) + offset, int(std::max<size_t>(i, j)) + offset});
+        }
+    }
+    std::sort(edges.begin(), edges.end(), [](const auto& x, const auto& y) {
+        return x.a != y.a ? x.a < y.a : x.b < y.b;
+    });
+    edges.erase(std::unique(edges.begin(), edges.end(),
+                            [](const auto& x, const auto& y) { return x.a == y.a && x.b == y.b; }),
+                edges.end());
+    return edges;
+}
+
+}  // namespace
+
+ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
+                                      const icp::PointCloud& target_cloud,
+                                      const ArticulateConfig& config, const Progress& progress) {
+    const auto t_start = Clock::now();
+    const int stages = config.refine ? 5 : 4;
+    const auto report = [&](const std::string& s, int k) {
+        if (progress) progress(s, k, stages);
+    };
+    ArticulateResult R;
+
+    // 1. Features.
+    auto t = Clock::now();
+    report("features", 1);
+    const double D = icp::bounding_diagonal(source_cloud);
+    if (!(D > 0)) throw std::runtime_error("the source has no extent");
+    const Shape S = build_shape(source_cloud, config.features, D);
+    const Shape T = build_shape(target_cloud, config.features, D);
+    const size_t ns = S.samples.size(), nt = T.samples.size();
+    R.source_samples = ns;
+    R.target_samples = nt;
+    R.seconds.features = since(t);
+
+    // 2. Motions, both ways.
+    t = Clock::now();
+    report("motions", 2);
+    std::vector<Eigen::Isometry3d> motions =
+        sample_motions(S, T, match_features(S, T, config.sampling.matches_per_point),
+                       config.sampling);
+    for (const auto& M :
+         sample_motions(T, S, match_features(T, S, config.sampling.matches_per_point),
+                        config.sampling))
+        motions.push_back(M.inverse());
+    R.motions = motions.size();
+    if (motions.empty())
+        throw std::runtime_error(
+            "no motion could be sampled: no sample has a distinct local frame (flat or "
+            "featureless shapes)");
+    R.seconds.motions = since(t);
+
+    // 3. Clustering.
+    t = Clock::now();
+    report("clustering", 3);
+    MotionSpace space;
+    for (const auto& p : source_cloud.points) space.centroid += p.cast<double>();
+    space.centroid /= double(source_cloud.size());
+    space.lever = config.lever * D;
+    space.bandwidth = config.bandwidth * D;
+    std::vector<Vector6d> encoded(motions.size());
+    for (size_t i = 0; i < motions.size(); ++i) encoded[i] = space.encode(motions[i]);
+    const std::vector<Mode> modes = mean_shift(encoded, config.mean_shift);
+    R.modes = modes.size();
+    const int L = std::min<int>(config.max_labels, int(modes.size()));
+    std::vector<Eigen::Isometry3d> label_motion(static_cast<size_t>(L)),
+        label_inverse(static_cast<size_t>(L));
+    for (int l = 0; l < L; ++l) {
+        label_motion[size_t(l)] = space.decode(modes[size_t(l)].centre);
+        label_inverse[size_t(l)] = label_motion[size_t(l)].inverse();
+    }
+    R.seconds.clustering = since(t);
+
+    // 4. Labelling of both shapes' samples: nodes [0, ns) source, [ns, ns + nt) target.
+    t = Clock::now();
+    report("labelling", 4);
+    const double tau = config.truncation * D;
+    const float tau2 = float(tau * tau);
+    const double cos_max = std::cos(config.max_normal_angle_deg * M_PI / 180.0);
+    const icp::KdTreeSearch source_samples(sample_cloud(S)), target_samples(sample_cloud(T));
+    LabellingProblem P;
+    P.nodes = int(ns + nt);
+    P.labels = L;
+    P.data.assign(size_t(P.nodes) * size_t(L), 1.0);
+    P.partner.assign(size_t(P.nodes) * size_t(L), -1);
+    P.consistency = config.consistency;
+    // Data cost and partner of sample i of `from` under motion M into `to`.
+    const auto fill = [&](const Shape& from, const icp::KdTreeSearch& to_dense,
+                          const icp::KdTreeSearch& to_samples, int offset, int partner_offset,
+                          const std::vector<Eigen::Isometry3d>& M) {
+        tbb::parallel_for(size_t(0), from.samples.size(), [&](size_t i) {
+            const Eigen::Vector3d p = from.point(int(i)), n = from.normal(int(i));
+            for (int l = 0; l < L; ++l) {
+                const Eigen::Vector3f y = (M[size_t(l)] * p).cast<float>();
+                const Eigen::Vector3d m = M[size_t(l)].linear() * n;
+                icp::Match hit;
+                double cost = 1.0;
+                if (to_dense.find(y, tau2, hit)) {
+                    const bool compatible =
+                        !hit.normal.allFinite() || m.dot(hit.normal.cast<double>()) >= cos_max;
+                    if (compatible) cost = double(hit.distance_sq) / (tau * tau);
+                }
+                const size_t k = (size_t(offset) + i) * size_t(L) + size_t(l);
+                P.data[k] = cost;
+                icp::Match near;
+                if (cost < 1.0 && to_samples.find(y, tau2, near))
+                    P.partner[k] = partner_offset + near.index;
+            }
+        });
+    };
+    fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
+    fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+    const double max_len = 3.0 * std::max(S.spacing, T.spacing);
+    P.edges = sample_edges(source_samples, config.neighbours, max_len, 0);
+    const size_t source_edges = P.edges.size();
+    for (const auto& e : sample_edges(target_samples, config.neighbours, max_len, int(ns)))
+        P.edges.push_back(e);
+    std::vector<Eigen::Vector3d> node_point(size_t(P.nodes));
+    for (size_t i = 0; i < ns; ++i) node_point[i] = S.point(int(i));
+    for (size_t j = 0; j < nt; ++j) node_point[ns + j] = T.point(int(j));
+    const double spacing = std::max(S.spacing, 1e-12 * D);
+    P.pairwise = [&](int e, int a, int b) -> double {
+        if (a == b) return 0.0;
+        const auto& E = P.edges[size_t(e)];
+        const auto& M = size_t(e) < source_edges ? label_motion : label_inverse;
+        const Eigen::Vector3d& x = node_point[size_t(E.a)];
+        const Eigen::Vector3d& y = node_point[size_t(E.b)];
+        const double stretch =
+            std::abs((M[size_t(a)] * x - M[size_t(b)] * y).norm() - (x - y).norm());
+        return config.smoothness * std::min(1.0, config.potts + stretch / spacing);
+    };
+    std::vector<int> labels(size_t(P.nodes));
+    const auto best_label = [&](int i) {
+        int arg = -1;
+        double best = 0;
+        for (int l = 0; l < L; ++l) {
+            if (!P.active.empty() && !P.active[size_t(l)]) continue;
+            const double c = P.data[size_t(i) * size_t(L) + size_t(l)];
+            if (arg < 0 || c < best) best = c, arg = l;
+        }
+        return arg;
+    };
+    for (int i = 0; i < P.nodes; ++i) labels[size_t(i)] = best_label(i);
+    R.initial_energy = energy(P, labels);
+    R.expansion = alpha_expansion(P, labels, config.max_cycles);
+    // Drop labels that cover too few source samples, re-expand with the rest.
+    const int min_count = std::max(3, int(std::ceil(config.min_part * double(ns))));
+    for (int round = 0; round < 4; ++round) {
+        std::vector<int> count(size_t(L), 0);
+        for (size_t i = 0; i < ns; ++i) ++count[size_t(labels[i])];
+        std::vector<char> active(size_t(L), 0);
+        bool dropped = false;
+        for (int l = 0; l < L; ++l) {
+            active[size_t(l)] = count[size_t(l)] >= min_count;
+            const bool was = P.active.empty() || P.active[size_t(l)];
+            dropped |= was && !active[size_t(l)];
+        }
+        if (!dropped) break;
+        if (std::none_of(active.begin(), active.end(), [](char c) { return c != 0; }))
+            throw std::runtime_error("no motion explains enough of the source (every label "
+                                     "covers fewer than " +
+                                     std::to_string(min_count) + " samples)");
+        P.active = active;
+        for (int i = 0; i < P.nodes; ++i)
+            if (!active[size_t(labels[size_t(i)])]) labels[size_t(i)] = best_label(i);
+        const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
+        R.expansion.cycles += more.cycles;
+        R.expansion.moves += more.moves;
+    }
+    R.final_energy = energy(P, labels);
+    R.expansion.final = R.final_energy;
+    // Parts: the labels the source uses, largest first.
+    std::vector<int> count(size_t(L), 0);
+    for (size_t i = 0; i < ns; ++i) ++count[size_t(labels[i])];
+    std::vector<int> used;
+    for (int l = 0; l < L; ++l)
+        if (count[size_t(l)] > 0) used.push_back(l);
+    std::stable_sort(used.begin(), used.end(),
+                     [&](int a, int b) { return count[size_t(a)] > count[size_t(b)]; });
+    R.labels_used = used.size();
+    std::vector<int> part_of(size_t(L), -1);
+    for (size_t k = 0; k < used.size(); ++k) part_of[size_t(used[k])] = int(k);
+    std::vector<int> sample_part(ns);
+    for (size_t i = 0; i < ns; ++i) sample_part[i] = part_of[size_t(labels[i])];
+    std::vector<Eigen::Isometry3d> transforms;
+    for (int l : used) transforms.push_back(label_motion[size_t(l)]);
+    // Joints: midpoints of source edges whose ends lie in different parts, averaged per pair.
+    std::map<std::pair<int, int>, std::pair<Eigen::Vector3d, int>> joint_sum;
+    for (size_t e = 0; e < source_edges; ++e) {
+        const int a = sample_part[size_t(P.edges[e].a)], b = sample_part[size_t(P.edges[e].b)];
+        if (a == b) continue;
+        auto& js = joint_sum[{std::min(a, b), std::max(a, b)}];
+        if (js.second == 0) js.first.setZero();
+        js.first += 0.5 * (node_point[size_t(P.edges[e].a)] + node_point[size_t(P.edges[e].b)]);
+        js.second += 1;
+    }
+    for (const auto& [ab, js] : joint_sum)
+        if (js.second >= 2)
+            R.joints.push_back({ab.first, ab.second, js.first / double(js.second),
+                                double(js.second)});
+    R.seconds.labelling = since(t);
+
+    // 5. Refinement: per-part ICP with joints.
+    if (config.refine) {
+        t = Clock::now();
+        report("refinement", 5);
+        const std::vector<int> pick =
+            farthest_point_samples(S.cloud.points, config.refine_points);
+        std::vector<Eigen::Vector3d> pts, nrm;
+        std::vector<int> part;
+        for (int i : pick) {
+            pts.push_back(S.cloud.points[size_t(i)].cast<double>());
+            nrm.push_back(S.cloud.normals[size_t(i)].cast<double>());
+            icp::Match m;
+            (void)source_samples.find(S.cloud.points[size_t(i)],
+                                      std::numeric_limits<float>::infinity(), m);
+            part.push_back(sample_part[size_t(m.index)]);
+        }
+        PiecewiseRigidModel model(pts, nrm, part, transforms, S.spacing);
+        icp::DataTermConfig data;
+        data.plane_weight = 1.0;
+        data.point_weight = 0.1;
+        data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(0.01 * D)};
+        data.max_distance = float(tau);
+        data.max_normal_angle_deg = config.max_normal_angle_deg;
+        icp::PointToTargetTerm forward(*T.tree, data, 1.0 / double(pts.size()));
+        icp::TargetToModelTerm backward(sample_cloud(T), data, 1.0 / double(nt));
+        double joint_total = 0;
+        for (const auto& j : R.joints) joint_total += j.weight;
+        JointTerm joints(model, R.joints,
+                         joint_total > 0 ? config.joint_weight / joint_total : 0.0);
+        std::vector<icp::Term*> terms = {&forward, &backward};
+        if (!R.joints.empty()) terms.push_back(&joints);
+        icp::SolverConfig sc;
+        sc.max_iterations = config.refine_iterations;
+        sc.tolerance = 1e-4;
+        R.refinement = icp::minimise(model, terms, sc);
+        transforms = model.transforms();
+        R.seconds.refinement = since(t);
+    }
+
+    // Every source point moves with the part of its nearest source sample.
+    R.transforms = transforms;
+    R.part_size.assign(transforms.size(), 0);
+    const size_t n = S.cloud.size();
+    R.labels.resize(n);
+    R.points.resize(n);
+    R.normals.resize(n);
+    tbb::parallel_for(size_t(0), n, [&](size_t i) {
+        icp::Match m;
+        (void)source_samples.find(S.cloud.points[i], std::numeric_limits<float>::infinity(), m);
+        const int p = sample_part[size_t(m.index)];
+        R.labels[i] = p;
+        R.points[i] = transforms[size_t(p)] * S.cloud.points[i].cast<double>();
+        R.normals[i] = transforms[size_t(p)].linear() * S.cloud.normals[i].cast<double>();
+    });
+    for (int p : R.labels) ++R.part_size[size_t(p)];
+    R.target_labels.assign(T.cloud.size(), -1);
+    tbb::parallel_for(size_t(0), T.cloud.size(), [&](size_t i) {
+        icp::Match m;
+        (void)target_samples.find(T.cloud.points[i], std::numeric_limits<float>::infinity(), m);
+        R.target_labels[i] = part_of[size_t(labels[ns + size_t(m.index)])];
+    });
+    R.seconds.total = since(t_start);
+    return R;
+}
+
+}  // namespace vscan::articulate

@@ -1,0 +1,89 @@
+#pragma once
+/// @brief Automatic articulated registration of two shapes (Chang & Zwicker, "Automatic
+/// Registration for Articulated Shapes", SGP 2008): no template, markers or segmentation.
+///
+///  1. features     spin images on ~1500 evenly spread samples of each shape (features.hpp)
+///  2. motions      a rigid motion per spin-image match, from the samples' frames, both ways
+///                  (source -> target and the inverse of target -> source; motions.hpp)
+///  3. clustering   mean-shift in the 6D motion space; the strongest modes are the labels
+///  4. labelling    every sample of both shapes gets a motion by alpha-expansion (labelling.hpp):
+///                  data   D_i(l) = min(d_i(l), tau)^2 / tau^2, d the distance from the moved
+///                         sample to the other shape (tau for incompatible normals), so that
+///                         missing data costs a bounded amount;
+///                  smooth V_ij(a, b) = w_s min(1, potts + | |T_a p_i - T_b p_j| - |p_i - p_j| |
+///                         / s) on neighbouring samples (s the sample spacing): a cut where two
+///                         motions keep the edge's length (a joint) is cheap;
+///                  consistency w_c when sample i's motion moves it next to a sample of the
+///                         other shape that carries another motion (target samples use the
+///                         inverse motions);
+///                  labels covering too few samples are dropped and the rest re-expanded;
+///  5. refinement   per-part ICP on the core (PiecewiseRigidModel, point-to-plane both ways,
+///                  JointTerm at the samples where two parts meet).
+/// Every point of the source then moves with the part of its nearest sample.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "icp/point_cloud.hpp"
+#include "icp/solver.hpp"
+#include "trackers/articulate/features.hpp"
+#include "trackers/articulate/labelling.hpp"
+#include "trackers/articulate/motions.hpp"
+#include "trackers/articulate/piecewise_rigid.hpp"
+
+namespace vscan::articulate {
+
+struct ArticulateConfig {
+    FeatureConfig features;
+    MotionSamplingConfig sampling;
+    double bandwidth = 0.04;  ///< mean-shift bandwidth h, fraction of the source's diagonal
+    double lever = 0.25;      ///< rho, fraction of the diagonal
+    int max_labels = 40;      ///< strongest modes kept as labels
+    double truncation = 0.04;  ///< tau, fraction of the diagonal
+    double max_normal_angle_deg = 60;  ///< a moved sample whose normal differs more is a miss
+    double smoothness = 0.5;   ///< w_s
+    double potts = 0.2;        ///< the part of V that any label change costs
+    int neighbours = 6;        ///< k of the samples' k-nearest-neighbour graph
+    double consistency = 0.5;  ///< w_c
+    double min_part = 0.01;    ///< labels on fewer source samples (share) are dropped
+    int max_cycles = 6;        ///< alpha-expansion cycles
+    bool refine = true;        ///< per-part ICP after the labelling
+    int refine_points = 4000;  ///< source points in the refinement (farthest-point sampled)
+    double joint_weight = 1.0;
+    int refine_iterations = 30;
+    MeanShiftConfig mean_shift;
+};
+
+struct ArticulateTimings {
+    double features = 0, motions = 0, clustering = 0, labelling = 0, refinement = 0, total = 0;
+};
+
+struct ArticulateResult {
+    std::vector<Eigen::Isometry3d> transforms;  ///< per part, source -> target
+    std::vector<int> part_size;                 ///< source points per part
+    std::vector<int> labels;                    ///< per source point: its part
+    std::vector<int> target_labels;             ///< per target point: its part (-1: none)
+    std::vector<Eigen::Vector3d> points, normals;  ///< the source moved, in its order
+    size_t source_samples = 0, target_samples = 0;
+    size_t motions = 0, modes = 0, labels_used = 0;  ///< sampled, found, kept by the labelling
+    EnergyTerms initial_energy, final_energy;        ///< of the labelling
+    ExpansionReport expansion;
+    icp::SolverReport refinement;  ///< empty when not refined
+    std::vector<Joint> joints;
+    ArticulateTimings seconds;
+};
+
+/// Progress: (stage name, stage index from 1, stage count).
+using Progress = std::function<void(const std::string&, int, int)>;
+
+/// @brief Registers `source` onto `target` (points with unit normals; see shape_points).
+/// Throws std::runtime_error when no motion can be sampled (no distinct features) or none
+/// explains any sample.
+[[nodiscard]] ArticulateResult register_articulated(const icp::PointCloud& source,
+                                                    const icp::PointCloud& target,
+                                                    const ArticulateConfig& config = {},
+                                                    const Progress& progress = {});
+
+}  // namespace vscan::articulate
