@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <numeric>
@@ -105,7 +106,7 @@ void add_noise(Resampled& r, double sigma, uint64_t seed) {
 
 struct Row {
     std::string set, source, target, perturbation;
-    double within5 = 0, median = 0, hausdorff = 0, seconds = 0;
+    double within5 = 0, oracle = 0, median = 0, hausdorff = 0, seconds = 0;
     int parts = 0;
 };
 
@@ -145,6 +146,16 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
         err.push_back(e);
         if (e <= 0.05 * D) ++good;
     }
+    size_t reachable = 0;  // points that some candidate motion takes within 5 %
+    for (size_t i = 0; i < r.points.size(); ++i) {
+        const Eigen::Vector3d p = s.cloud.points[i].cast<double>();
+        for (const auto& M : r.candidates)
+            if ((M * p - gt_v[size_t(s.index[i])]).norm() <= 0.05 * D) {
+                ++reachable;
+                break;
+            }
+    }
+    row.oracle = 100.0 * double(reachable) / double(r.points.size());
     std::nth_element(err.begin(), err.begin() + long(err.size() / 2), err.end());
     row.median = 100.0 * err[err.size() / 2] / D;
     row.within5 = 100.0 * double(good) / double(r.points.size());
@@ -157,6 +168,31 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
     row.hausdorff = 100.0 *
                     std::max(hausdorff_one_way(moved, to_full), hausdorff_one_way(full.points, to_moved)) / D;
     row.parts = int(r.transforms.size());
+    if (std::getenv("VSCAN_BENCH_PARTS")) {  // per part: size and share within 5 %
+        std::vector<int> n(r.transforms.size(), 0), ok(r.transforms.size(), 0);
+        for (size_t i = 0; i < r.points.size(); ++i) {
+            ++n[size_t(r.labels[i])];
+            ok[size_t(r.labels[i])] += (r.points[i] - gt_v[size_t(s.index[i])]).norm() <= 0.05 * D;
+        }
+        // The wrong points: on the target surface (a symmetric confusion) or off it.
+        const icp::KdTreeSearch to_target(t.cloud);
+        size_t wrong = 0, on_surface = 0, reach = 0;
+        for (size_t i = 0; i < r.points.size(); ++i) {
+            if ((r.points[i] - gt_v[size_t(s.index[i])]).norm() <= 0.05 * D) continue;
+            ++wrong;
+            icp::Match m;
+            on_surface += to_target.find(r.points[i].cast<float>(), float(0.02 * D * 0.02 * D), m);
+            const Eigen::Vector3d p = s.cloud.points[i].cast<double>();
+            for (const auto& M : r.candidates)
+                if ((M * p - gt_v[size_t(s.index[i])]).norm() <= 0.05 * D) {
+                    ++reach;
+                    break;
+                }
+        }
+        std::printf("    wrong %zu: %zu on the target surface (2 %%), %zu reachable\n", wrong, on_surface, reach);
+        for (size_t p = 0; p < n.size(); ++p)
+            std::printf("    part %zu: %d points, %.1f %% within 5 %%\n", p, n[p], 100.0 * ok[p] / std::max(1, n[p]));
+    }
     row.seconds = r.seconds.total;
     return row;
 }
@@ -193,10 +229,10 @@ int run(const BenchArgs& a) {
         for (const auto& kind : a.perturbations)
             for (const auto& [i, j] : pairs) {
                 const Row r = run_pair(a, set, frames[i], frames[j], kind);
-                std::printf("%-13s %-14s %-14s %-7s within5 %6.2f%%  median %5.2f%%  "
+                std::printf("%-13s %-14s %-14s %-7s within5 %6.2f%% (oracle %6.2f%%)  median %5.2f%%  "
                             "hausdorff %5.2f%%  parts %2d  %5.2f s\n",
                             set.c_str(), r.source.c_str(), r.target.c_str(), kind.c_str(),
-                            r.within5, r.median, r.hausdorff, r.parts, r.seconds);
+                            r.within5, r.oracle, r.median, r.hausdorff, r.parts, r.seconds);
                 std::fflush(stdout);
                 rows.push_back(r);
             }
@@ -268,6 +304,7 @@ Command add_articulate_bench_command(CLI::App& app) {
     c->add_option("--max-pairs", a->max_pairs, "At most this many pairs per set, spread (0: all)");
     c->add_option("--json", a->json, "Write the per-pair rows as JSON");
     c->add_option("--markdown", a->markdown, "Write the summary table (Markdown)");
+    c->add_flag("!--no-refine", a->config.refine, "Skip the per-part ICP (labelling only)");
     add_articulate_options(c, a->config);
     return {c, [a] {
                 try {

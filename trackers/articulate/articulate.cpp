@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 
 #include "icp/correspondence.hpp"
+#include "icp/rigid_model.hpp"
 #include "icp/terms.hpp"
 #include "trackers/articulate/piecewise_rigid.hpp"
 
@@ -115,6 +116,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         label_motion[size_t(l)] = space.decode(modes[size_t(l)].centre);
         label_inverse[size_t(l)] = label_motion[size_t(l)].inverse();
     }
+    R.candidates = label_motion;
     R.seconds.clustering = since(t);
 
     // 4. Labelling of both shapes' samples: nodes [0, ns) source, [ns, ns + nt) target.
@@ -189,6 +191,42 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     for (int i = 0; i < P.nodes; ++i) labels[size_t(i)] = best_label(i);
     R.initial_energy = energy(P, labels);
     R.expansion = alpha_expansion(P, labels, config.max_cycles);
+    // Re-estimate each used label's motion from the samples it holds (point-to-plane ICP of
+    // the source samples onto the target), recompute the costs and expand again: the modes
+    // are averages of noisy frame motions, and a leg's precise motion is what tells it from a
+    // symmetric neighbour's (Isack & Boykov's PEARL: propose, expand, re-estimate).
+    for (int round = 0; round < config.refits; ++round) {
+        std::vector<std::vector<size_t>> members(static_cast<size_t>(L));
+        for (size_t i = 0; i < ns; ++i) members[size_t(labels[i])].push_back(i);
+        tbb::parallel_for(0, L, [&](int l) {
+            const auto& m = members[size_t(l)];
+            if (m.size() < 6) return;
+            std::vector<Eigen::Vector3f> pts, nrm;
+            for (size_t i : m) {
+                pts.push_back(S.point(int(i)).cast<float>());
+                nrm.push_back(S.normal(int(i)).cast<float>());
+            }
+            icp::RigidModel model(pts, label_motion[size_t(l)], S.spacing, &nrm);
+            icp::DataTermConfig data;
+            data.plane_weight = 1.0;
+            data.point_weight = 0.1;
+            data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(0.25 * tau)};
+            data.max_distance = float(tau);
+            data.max_normal_angle_deg = config.max_normal_angle_deg;
+            icp::PointToTargetTerm term(*T.tree, data);
+            icp::SolverConfig sc;
+            sc.max_iterations = 10;
+            sc.min_residuals = 6;
+            (void)icp::minimise(model, {&term}, sc);
+            label_motion[size_t(l)] = model.transform();
+            label_inverse[size_t(l)] = model.transform().inverse();
+        });
+        fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
+        fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+        const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
+        R.expansion.cycles += more.cycles;
+        R.expansion.moves += more.moves;
+    }
     // Drop labels that cover too few source samples, re-expand with the rest.
     const int min_count = std::max(3, int(std::ceil(config.min_part * double(ns))));
     for (int round = 0; round < 4; ++round) {
@@ -230,20 +268,24 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     for (size_t i = 0; i < ns; ++i) sample_part[i] = part_of[size_t(labels[i])];
     std::vector<Eigen::Isometry3d> transforms;
     for (int l : used) transforms.push_back(label_motion[size_t(l)]);
-    // Joints: midpoints of source edges whose ends lie in different parts, averaged per pair.
+    // Joints: midpoints of source edges whose ends lie in different parts where both parts'
+    // motions take the midpoint to nearly one place (a hinge, not a misfit seam).
+    std::vector<Joint> joint_points;
     std::map<std::pair<int, int>, std::pair<Eigen::Vector3d, int>> joint_sum;
     for (size_t e = 0; e < source_edges; ++e) {
         const int a = sample_part[size_t(P.edges[e].a)], b = sample_part[size_t(P.edges[e].b)];
         if (a == b) continue;
+        const Eigen::Vector3d x =
+            0.5 * (node_point[size_t(P.edges[e].a)] + node_point[size_t(P.edges[e].b)]);
+        if ((transforms[size_t(a)] * x - transforms[size_t(b)] * x).norm() > 0.5 * tau) continue;
+        joint_points.push_back({std::min(a, b), std::max(a, b), x, 1.0});
         auto& js = joint_sum[{std::min(a, b), std::max(a, b)}];
         if (js.second == 0) js.first.setZero();
-        js.first += 0.5 * (node_point[size_t(P.edges[e].a)] + node_point[size_t(P.edges[e].b)]);
+        js.first += x;
         js.second += 1;
     }
     for (const auto& [ab, js] : joint_sum)
-        if (js.second >= 2)
-            R.joints.push_back({ab.first, ab.second, js.first / double(js.second),
-                                double(js.second)});
+        R.joints.push_back({ab.first, ab.second, js.first / double(js.second), double(js.second)});
     R.seconds.labelling = since(t);
 
     // 5. Refinement: per-part ICP with joints.
@@ -271,12 +313,10 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         data.max_normal_angle_deg = config.max_normal_angle_deg;
         icp::PointToTargetTerm forward(*T.tree, data, 1.0 / double(pts.size()));
         icp::TargetToModelTerm backward(sample_cloud(T), data, 1.0 / double(nt));
-        double joint_total = 0;
-        for (const auto& j : R.joints) joint_total += j.weight;
-        JointTerm joints(model, R.joints,
-                         joint_total > 0 ? config.joint_weight / joint_total : 0.0);
+        JointTerm joints(model, joint_points,
+                         config.joint_weight / double(std::max<size_t>(1, joint_points.size())));
         std::vector<icp::Term*> terms = {&forward, &backward};
-        if (!R.joints.empty()) terms.push_back(&joints);
+        if (!joint_points.empty()) terms.push_back(&joints);
         icp::SolverConfig sc;
         sc.max_iterations = config.refine_iterations;
         sc.tolerance = 1e-4;

@@ -49,6 +49,7 @@ struct ArticulateConfig {
     double consistency = 0.5;  ///< w_c
     double min_part = 0.01;    ///< labels on fewer source samples (share) are dropped
     int max_cycles = 6;        ///< alpha-expansion cycles
+    int refits = 2;            ///< rounds of re-estimating the labels' motions and re-expanding
     bool refine = true;        ///< per-part ICP after the labelling
     int refine_points = 4000;  ///< source points in the refinement (farthest-point sampled)
     double joint_weight = 1.0;
@@ -71,7 +72,8 @@ struct ArticulateResult {
     EnergyTerms initial_energy, final_energy;        ///< of the labelling
     ExpansionReport expansion;
     icp::SolverReport refinement;  ///< empty when not refined
-    std::vector<Joint> joints;
+    std::vector<Joint> joints;  ///< per pair of parts: mean hinge point, weight = its edges
+    std::vector<Eigen::Isometry3d> candidates;  ///< the labels: mode motions, strongest first
     ArticulateTimings seconds;
 };
 
