@@ -37,9 +37,19 @@ inline void add_articulate_options(CLI::App* c, articulate::ArticulateConfig& a)
         ->capture_default_str()
         ->check(CLI::Range(1e-4, 1.0))
         ->group(g);
+    c->add_option("--normal-cost", a.normal_cost,
+                  "Data cost of a normal disagreement at the gate's angle (relative to tau's)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber)
+        ->group(g);
     c->add_option("--smoothness", a.smoothness, "Weight of the edge-length smoothness term")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber)
+        ->group(g);
+    c->add_option("--smoothness-cap", a.smoothness_cap,
+                  "Truncation of the smoothness cost per edge (units of --smoothness)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber)
         ->group(g);
     c->add_option("--consistency", a.consistency,
                   "Weight of the symmetric consistency term (source and target labels agree)")

@@ -61,7 +61,8 @@ OpenMesh::Vec3uc part_colour(int part) {
     const double h = std::fmod(double(part) * 0.618033988749895, 1.0) * 6.0;
     const int i = int(h);
     const double f = h - i;
-    const double v[6][3] = {{1, f, 0}, {1 - f, 1, 0}, {0, 1, f}, {0, 1 - f, 1}, {f, 0, 1}, {1, 0, 1 - f}};
+    const double v[6][3] = {{1, f, 0},     {1 - f, 1, 0}, {0, 1, f},
+                            {0, 1 - f, 1}, {f, 0, 1},     {1, 0, 1 - f}};
     const auto c = v[i % 6];
     return {uint8_t(40 + 200 * c[0]), uint8_t(40 + 200 * c[1]), uint8_t(40 + 200 * c[2])};
 }
@@ -145,7 +146,8 @@ int run(const ArticulateArgs& a) {
         }
         nlohmann::json joints = nlohmann::json::array();
         for (const auto& j : r.joints)
-            joints.push_back({{"parts", {j.a, j.b}}, {"at", {j.x.x(), j.x.y(), j.x.z()}},
+            joints.push_back({{"parts", {j.a, j.b}},
+                              {"at", {j.x.x(), j.x.y(), j.x.z()}},
                               {"edges", int(j.weight)}});
         const auto energy = [](const articulate::EnergyTerms& e) {
             return nlohmann::json{{"data", e.data},
@@ -153,33 +155,32 @@ int run(const ArticulateArgs& a) {
                                   {"consistency", e.consistency},
                                   {"total", e.total()}};
         };
-        nlohmann::json j = {
-            {"source_vertices", sp.size()},
-            {"target_vertices", tp.size()},
-            {"samples", {r.source_samples, r.target_samples}},
-            {"motions_sampled", r.motions},
-            {"modes", r.modes},
-            {"parts", parts},
-            {"joints", joints},
-            {"labelling",
-             {{"initial", energy(r.initial_energy)},
-              {"final", energy(r.final_energy)},
-              {"cycles", r.expansion.cycles},
-              {"moves", r.expansion.moves}}},
-            {"refine", a.refine},
-            {"seconds",
-             {{"features", r.seconds.features},
-              {"motions", r.seconds.motions},
-              {"clustering", r.seconds.clustering},
-              {"labelling", r.seconds.labelling},
-              {"refinement", r.seconds.refinement},
-              {"nonrigid", nonrigid_seconds},
-              {"total", r.seconds.total + nonrigid_seconds}}}};
+        nlohmann::json j = {{"source_vertices", sp.size()},
+                            {"target_vertices", tp.size()},
+                            {"samples", {r.source_samples, r.target_samples}},
+                            {"motions_sampled", r.motions},
+                            {"modes", r.modes},
+                            {"parts", parts},
+                            {"joints", joints},
+                            {"labelling",
+                             {{"initial", energy(r.initial_energy)},
+                              {"final", energy(r.final_energy)},
+                              {"cycles", r.expansion.cycles},
+                              {"moves", r.expansion.moves}}},
+                            {"refine", a.refine},
+                            {"seconds",
+                             {{"features", r.seconds.features},
+                              {"motions", r.seconds.motions},
+                              {"clustering", r.seconds.clustering},
+                              {"labelling", r.seconds.labelling},
+                              {"refinement", r.seconds.refinement},
+                              {"nonrigid", nonrigid_seconds},
+                              {"total", r.seconds.total + nonrigid_seconds}}}};
         if (config.refine && a.refine == "rigid") {
             nlohmann::json terms = nlohmann::json::array();
             for (const auto& t : r.refinement.terms)
-                terms.push_back({{"name", t.name}, {"cost", t.cost}, {"rmse", t.rmse},
-                                 {"inliers", t.inliers}});
+                terms.push_back(
+                    {{"name", t.name}, {"cost", t.cost}, {"rmse", t.rmse}, {"inliers", t.inliers}});
             j["refinement"] = {{"iterations", r.refinement.iterations},
                                {"converged", r.refinement.converged},
                                {"initial_cost", r.refinement.initial_cost},
@@ -194,17 +195,19 @@ int run(const ArticulateArgs& a) {
         for (int n : r.part_size) std::printf(" %d", n);
         std::printf(" source vertices\n");
         std::printf("joints        %zu\n", r.joints.size());
-        std::printf("labelling     energy %.4g -> %.4g (data %.4g, smoothness %.4g, consistency "
-                    "%.4g), %d cycles\n",
-                    r.initial_energy.total(), r.final_energy.total(), r.final_energy.data,
-                    r.final_energy.smoothness, r.final_energy.consistency, r.expansion.cycles);
-        std::printf("time          %.2f s (features %.2f, motions %.2f, clustering %.2f, "
-                    "labelling %.2f, refinement %.2f%s)\n",
-                    r.seconds.total + nonrigid_seconds, r.seconds.features, r.seconds.motions,
-                    r.seconds.clustering, r.seconds.labelling, r.seconds.refinement,
-                    a.refine == "nonrigid"
-                        ? (", non-rigid " + std::to_string(nonrigid_seconds).substr(0, 5)).c_str()
-                        : "");
+        std::printf(
+            "labelling     energy %.4g -> %.4g (data %.4g, smoothness %.4g, consistency "
+            "%.4g), %d cycles\n",
+            r.initial_energy.total(), r.final_energy.total(), r.final_energy.data,
+            r.final_energy.smoothness, r.final_energy.consistency, r.expansion.cycles);
+        std::printf(
+            "time          %.2f s (features %.2f, motions %.2f, clustering %.2f, "
+            "labelling %.2f, refinement %.2f%s)\n",
+            r.seconds.total + nonrigid_seconds, r.seconds.features, r.seconds.motions,
+            r.seconds.clustering, r.seconds.labelling, r.seconds.refinement,
+            a.refine == "nonrigid"
+                ? (", non-rigid " + std::to_string(nonrigid_seconds).substr(0, 5)).c_str()
+                : "");
         std::printf("wrote         %s\n", a.output.c_str());
     }
     return 0;

@@ -20,6 +20,7 @@
 #include "io/mesh_io.hpp"
 #include "tools/articulate_options.hpp"
 #include "tools/commands.hpp"
+#include "tools/deform_options.hpp"
 #include "trackers/articulate/articulate.hpp"
 #include "trackers/deform/nonrigid.hpp"
 #include "trackers/deform/perturb.hpp"
@@ -35,8 +36,9 @@ struct BenchArgs {
     std::vector<std::string> perturbations = {"clean"};
     std::string pairs = "all";  // all, or a stride "stepN" (frame i with i + N)
     int max_pairs = 0;
-    std::string json, markdown;
+    std::string json, markdown, refine = "rigid";
     articulate::ArticulateConfig config;
+    deform::NonRigidConfig nonrigid;
 };
 
 uint64_t fnv1a(const std::string& s) {
@@ -131,13 +133,28 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
     icp::PointCloud full;
     for (const auto& p : gt_v) full.points.push_back(p.cast<float>());
     const double D = icp::bounding_diagonal(full);
-    if (kind == "cut30") cut(t, 0.3, fnv1a(name + "/cut"));
+    if (kind == "cut30")
+        cut(t, 0.3, fnv1a(name + "/cut"));
     else if (kind.rfind("noise", 0) == 0)
         add_noise(t, std::stod(kind.substr(5)) / 100.0 * D, fnv1a(name + "/noise"));
     else if (kind != "clean")
         throw std::invalid_argument("unknown perturbation '" + kind +
                                     "' (known: clean, cut30, noiseP with P in % of the diagonal)");
-    const articulate::ArticulateResult r = articulate::register_articulated(s.cloud, t.cloud, a.config);
+    articulate::ArticulateConfig config = a.config;
+    config.refine = a.refine != "none";
+    articulate::ArticulateResult r = articulate::register_articulated(s.cloud, t.cloud, config);
+    if (a.refine == "nonrigid") {
+        // The source as a mesh without faces: a Euclidean deformation graph over its points.
+        TriMesh sm;
+        for (const auto& p : s.cloud.points) sm.add_vertex({p.x(), p.y(), p.z()});
+        deform::NonRigidRegistration reg(sm, a.nonrigid);
+        std::vector<Eigen::Isometry3d> motion;
+        for (int p : r.labels) motion.push_back(r.transforms[size_t(p)]);
+        reg.initialise(motion);
+        const deform::NonRigidResult nr = reg.register_to(deform::make_target(t.cloud), {});
+        r.points = nr.vertices;
+        r.seconds.total += nr.seconds;
+    }
     Row row{set, src.filename().string(), dst.filename().string(), kind};
     std::vector<double> err;
     size_t good = 0;
@@ -165,8 +182,9 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
     icp::PointCloud moved_cloud;
     moved_cloud.points = moved;
     const icp::KdTreeSearch to_moved(moved_cloud);
-    row.hausdorff = 100.0 *
-                    std::max(hausdorff_one_way(moved, to_full), hausdorff_one_way(full.points, to_moved)) / D;
+    row.hausdorff =
+        100.0 *
+        std::max(hausdorff_one_way(moved, to_full), hausdorff_one_way(full.points, to_moved)) / D;
     row.parts = int(r.transforms.size());
     if (std::getenv("VSCAN_BENCH_PARTS")) {  // per part: size and share within 5 %
         std::vector<int> n(r.transforms.size(), 0), ok(r.transforms.size(), 0);
@@ -189,9 +207,11 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
                     break;
                 }
         }
-        std::printf("    wrong %zu: %zu on the target surface (2 %%), %zu reachable\n", wrong, on_surface, reach);
+        std::printf("    wrong %zu: %zu on the target surface (2 %%), %zu reachable\n", wrong,
+                    on_surface, reach);
         for (size_t p = 0; p < n.size(); ++p)
-            std::printf("    part %zu: %d points, %.1f %% within 5 %%\n", p, n[p], 100.0 * ok[p] / std::max(1, n[p]));
+            std::printf("    part %zu: %d points, %.1f %% within 5 %%\n", p, n[p],
+                        100.0 * ok[p] / std::max(1, n[p]));
     }
     row.seconds = r.seconds.total;
     return row;
@@ -229,10 +249,11 @@ int run(const BenchArgs& a) {
         for (const auto& kind : a.perturbations)
             for (const auto& [i, j] : pairs) {
                 const Row r = run_pair(a, set, frames[i], frames[j], kind);
-                std::printf("%-13s %-14s %-14s %-7s within5 %6.2f%% (oracle %6.2f%%)  median %5.2f%%  "
-                            "hausdorff %5.2f%%  parts %2d  %5.2f s\n",
-                            set.c_str(), r.source.c_str(), r.target.c_str(), kind.c_str(),
-                            r.within5, r.oracle, r.median, r.hausdorff, r.parts, r.seconds);
+                std::printf(
+                    "%-13s %-14s %-14s %-7s within5 %6.2f%% (oracle %6.2f%%)  median %5.2f%%  "
+                    "hausdorff %5.2f%%  parts %2d  %5.2f s\n",
+                    set.c_str(), r.source.c_str(), r.target.c_str(), kind.c_str(), r.within5,
+                    r.oracle, r.median, r.hausdorff, r.parts, r.seconds);
                 std::fflush(stdout);
                 rows.push_back(r);
             }
@@ -271,10 +292,15 @@ int run(const BenchArgs& a) {
     if (!a.json.empty()) {
         nlohmann::json j = nlohmann::json::array();
         for (const auto& r : rows)
-            j.push_back({{"set", r.set}, {"source", r.source}, {"target", r.target},
-                         {"perturbation", r.perturbation}, {"within5_percent", r.within5},
-                         {"median_percent", r.median}, {"hausdorff_percent", r.hausdorff},
-                         {"parts", r.parts}, {"seconds", r.seconds}});
+            j.push_back({{"set", r.set},
+                         {"source", r.source},
+                         {"target", r.target},
+                         {"perturbation", r.perturbation},
+                         {"within5_percent", r.within5},
+                         {"median_percent", r.median},
+                         {"hausdorff_percent", r.hausdorff},
+                         {"parts", r.parts},
+                         {"seconds", r.seconds}});
         write_file_atomically(a.json, j.dump(2) + "\n");
     }
     return 0;
@@ -289,8 +315,9 @@ Command add_articulate_bench_command(CLI::App& app) {
         "Articulated registration over pairs of frames of horse_gallop and vlasic_crane, each "
         "shape resampled independently: share within 5 % of the diagonal, median error, "
         "Hausdorff distance, parts, seconds");
-    c->footer("Example:\n  vscan articulate-bench --data ../shared/data --pairs step3 --perturb "
-              "clean,cut30,noise0.5\n");
+    c->footer(
+        "Example:\n  vscan articulate-bench --data ../shared/data --pairs step3 --perturb "
+        "clean,cut30,noise0.5\n");
     c->add_option("--data", a->data, "Folder holding horse_gallop/ and vlasic_crane/")
         ->capture_default_str();
     c->add_option("--set", a->sets, "Sequences to use")->delimiter(',')->capture_default_str();
@@ -304,7 +331,9 @@ Command add_articulate_bench_command(CLI::App& app) {
     c->add_option("--max-pairs", a->max_pairs, "At most this many pairs per set, spread (0: all)");
     c->add_option("--json", a->json, "Write the per-pair rows as JSON");
     c->add_option("--markdown", a->markdown, "Write the summary table (Markdown)");
-    c->add_flag("!--no-refine", a->config.refine, "Skip the per-part ICP (labelling only)");
+    c->add_option("--refine", a->refine, "rigid, nonrigid or none, as in vscan articulate")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"rigid", "nonrigid", "none"}));
     add_articulate_options(c, a->config);
     return {c, [a] {
                 try {

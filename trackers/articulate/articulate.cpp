@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <numeric>
 #include <stdexcept>
@@ -44,12 +45,12 @@ std::vector<LabellingProblem::Edge> sample_edges(const icp::KdTreeSearch& sample
         for (size_t r = 0; r < n; ++r) {
             const unsigned j = idx[r];
             if (j == i || double(d2[r]) > max_len * max_len) continue;
-            edges.push_back({int(std::min<size_t>(i, j)) + offset, int(std::max<size_t>(i, j)) + offset});
+            edges.push_back(
+                {int(std::min<size_t>(i, j)) + offset, int(std::max<size_t>(i, j)) + offset});
         }
     }
-    std::sort(edges.begin(), edges.end(), [](const auto& x, const auto& y) {
-        return x.a != y.a ? x.a < y.a : x.b < y.b;
-    });
+    std::sort(edges.begin(), edges.end(),
+              [](const auto& x, const auto& y) { return x.a != y.a ? x.a < y.a : x.b < y.b; });
     edges.erase(std::unique(edges.begin(), edges.end(),
                             [](const auto& x, const auto& y) { return x.a == y.a && x.b == y.b; }),
                 edges.end());
@@ -83,12 +84,10 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     // 2. Motions, both ways.
     t = Clock::now();
     report("motions", 2);
-    std::vector<Eigen::Isometry3d> motions =
-        sample_motions(S, T, match_features(S, T, config.sampling.matches_per_point),
-                       config.sampling);
-    for (const auto& M :
-         sample_motions(T, S, match_features(T, S, config.sampling.matches_per_point),
-                        config.sampling))
+    std::vector<Eigen::Isometry3d> motions = sample_motions(
+        S, T, match_features(S, T, config.sampling.matches_per_point), config.sampling);
+    for (const auto& M : sample_motions(
+             T, S, match_features(T, S, config.sampling.matches_per_point), config.sampling))
         motions.push_back(M.inverse());
     R.motions = motions.size();
     if (motions.empty())
@@ -144,9 +143,11 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 icp::Match hit;
                 double cost = 1.0;
                 if (to_dense.find(y, tau2, hit)) {
-                    const bool compatible =
-                        !hit.normal.allFinite() || m.dot(hit.normal.cast<double>()) >= cos_max;
-                    if (compatible) cost = double(hit.distance_sq) / (tau * tau);
+                    const double c =
+                        hit.normal.allFinite() ? m.dot(hit.normal.cast<double>()) : 1.0;
+                    if (c >= cos_max)
+                        cost = std::min(1.0, double(hit.distance_sq) / (tau * tau) +
+                                                 config.normal_cost * (1.0 - c) / (1.0 - cos_max));
                 }
                 const size_t k = (size_t(offset) + i) * size_t(L) + size_t(l);
                 P.data[k] = cost;
@@ -175,7 +176,8 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         const Eigen::Vector3d& y = node_point[size_t(E.b)];
         const double stretch =
             std::abs((M[size_t(a)] * x - M[size_t(b)] * y).norm() - (x - y).norm());
-        return config.smoothness * std::min(1.0, config.potts + stretch / spacing);
+        return config.smoothness *
+               std::min(config.smoothness_cap, config.potts + stretch / spacing);
     };
     std::vector<int> labels(size_t(P.nodes));
     const auto best_label = [&](int i) {
@@ -241,9 +243,10 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         }
         if (!dropped) break;
         if (std::none_of(active.begin(), active.end(), [](char c) { return c != 0; }))
-            throw std::runtime_error("no motion explains enough of the source (every label "
-                                     "covers fewer than " +
-                                     std::to_string(min_count) + " samples)");
+            throw std::runtime_error(
+                "no motion explains enough of the source (every label "
+                "covers fewer than " +
+                std::to_string(min_count) + " samples)");
         P.active = active;
         for (int i = 0; i < P.nodes; ++i)
             if (!active[size_t(labels[size_t(i)])]) labels[size_t(i)] = best_label(i);
@@ -292,8 +295,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     if (config.refine) {
         t = Clock::now();
         report("refinement", 5);
-        const std::vector<int> pick =
-            farthest_point_samples(S.cloud.points, config.refine_points);
+        const std::vector<int> pick = farthest_point_samples(S.cloud.points, config.refine_points);
         std::vector<Eigen::Vector3d> pts, nrm;
         std::vector<int> part;
         for (int i : pick) {
@@ -315,7 +317,8 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         icp::TargetToModelTerm backward(sample_cloud(T), data, 1.0 / double(nt));
         JointTerm joints(model, joint_points,
                          config.joint_weight / double(std::max<size_t>(1, joint_points.size())));
-        std::vector<icp::Term*> terms = {&forward, &backward};
+        std::vector<icp::Term*> terms = {&forward};
+        if (!std::getenv("NOBACK")) terms.push_back(&backward);
         if (!joint_points.empty()) terms.push_back(&joints);
         icp::SolverConfig sc;
         sc.max_iterations = config.refine_iterations;

@@ -38,13 +38,20 @@ namespace vscan::articulate {
 struct ArticulateConfig {
     FeatureConfig features;
     MotionSamplingConfig sampling;
-    double bandwidth = 0.04;  ///< mean-shift bandwidth h, fraction of the source's diagonal
-    double lever = 0.25;      ///< rho, fraction of the diagonal
-    int max_labels = 40;      ///< strongest modes kept as labels
+    double bandwidth = 0.02;   ///< mean-shift bandwidth h, fraction of the source's diagonal
+    double lever = 0.25;       ///< rho, fraction of the diagonal
+    int max_labels = 40;       ///< strongest modes kept as labels
     double truncation = 0.04;  ///< tau, fraction of the diagonal
     double max_normal_angle_deg = 60;  ///< a moved sample whose normal differs more is a miss
-    double smoothness = 0.5;   ///< w_s
-    double potts = 0.2;        ///< the part of V that any label change costs
+    /// Part of the data cost from the normals' disagreement: + normal_cost (1 - cos theta) /
+    /// (1 - cos theta_max), so that a motion that lays a surface on the other shape at the
+    /// wrong angle (a thigh moved by the body's motion) is told from the right one.
+    double normal_cost = 1.0;
+    double smoothness = 0.5;  ///< w_s
+    double potts = 0.2;       ///< the part of V that any label change costs
+    /// V's truncation (in units of w_s): a seam that tears the surface apart costs this much
+    /// per edge, so a limb laid on its symmetric twin (torn off at its joint) is expensive.
+    double smoothness_cap = 1.0;
     int neighbours = 6;        ///< k of the samples' k-nearest-neighbour graph
     double consistency = 0.5;  ///< w_c
     double min_part = 0.01;    ///< labels on fewer source samples (share) are dropped
@@ -52,7 +59,7 @@ struct ArticulateConfig {
     int refits = 2;            ///< rounds of re-estimating the labels' motions and re-expanding
     bool refine = true;        ///< per-part ICP after the labelling
     int refine_points = 4000;  ///< source points in the refinement (farthest-point sampled)
-    double joint_weight = 1.0;
+    double joint_weight = 0.1;
     int refine_iterations = 30;
     MeanShiftConfig mean_shift;
 };
@@ -62,17 +69,17 @@ struct ArticulateTimings {
 };
 
 struct ArticulateResult {
-    std::vector<Eigen::Isometry3d> transforms;  ///< per part, source -> target
-    std::vector<int> part_size;                 ///< source points per part
-    std::vector<int> labels;                    ///< per source point: its part
-    std::vector<int> target_labels;             ///< per target point: its part (-1: none)
+    std::vector<Eigen::Isometry3d> transforms;     ///< per part, source -> target
+    std::vector<int> part_size;                    ///< source points per part
+    std::vector<int> labels;                       ///< per source point: its part
+    std::vector<int> target_labels;                ///< per target point: its part (-1: none)
     std::vector<Eigen::Vector3d> points, normals;  ///< the source moved, in its order
     size_t source_samples = 0, target_samples = 0;
     size_t motions = 0, modes = 0, labels_used = 0;  ///< sampled, found, kept by the labelling
     EnergyTerms initial_energy, final_energy;        ///< of the labelling
     ExpansionReport expansion;
     icp::SolverReport refinement;  ///< empty when not refined
-    std::vector<Joint> joints;  ///< per pair of parts: mean hinge point, weight = its edges
+    std::vector<Joint> joints;     ///< per pair of parts: mean hinge point, weight = its edges
     std::vector<Eigen::Isometry3d> candidates;  ///< the labels: mode motions, strongest first
     ArticulateTimings seconds;
 };

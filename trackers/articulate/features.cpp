@@ -195,8 +195,7 @@ std::vector<std::vector<int>> match_features(const Shape& a, const Shape& b, int
         // |x - y|^2 = 2 - 2 x.y for unit images; empty images (zero) are never similar.
         const Eigen::VectorXf dots = B.transpose() * a.spin[i];
         std::vector<std::pair<float, int>> d(nb);
-        for (size_t j = 0; j < nb; ++j)
-            d[j] = {-dots[Eigen::Index(j)], int(j)};
+        for (size_t j = 0; j < nb; ++j) d[j] = {-dots[Eigen::Index(j)], int(j)};
         std::partial_sort(d.begin(), d.begin() + kk, d.end());
         for (int r = 0; r < kk; ++r) out[i].push_back(d[size_t(r)].second);
     });

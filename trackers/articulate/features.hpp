@@ -30,14 +30,14 @@ struct FeatureConfig {
 
 /// One shape: every point with its unit normal, the k-d tree over them, the samples.
 struct Shape {
-    icp::PointCloud cloud;                       ///< all points, unit normals
-    std::unique_ptr<icp::KdTreeSearch> tree;     ///< over cloud
-    double diagonal = 0;                         ///< of cloud's bounding box
-    std::vector<int> samples;                    ///< indices into cloud
-    std::vector<Eigen::Matrix3d> frames;         ///< per sample: columns d, n x d, n
-    std::vector<double> frame_quality;           ///< per sample: lambda1 / lambda2 of the frame
-    std::vector<Eigen::VectorXf> spin;           ///< per sample: unit-length spin image
-    double spacing = 0;                          ///< mean distance of a sample to its nearest
+    icp::PointCloud cloud;                    ///< all points, unit normals
+    std::unique_ptr<icp::KdTreeSearch> tree;  ///< over cloud
+    double diagonal = 0;                      ///< of cloud's bounding box
+    std::vector<int> samples;                 ///< indices into cloud
+    std::vector<Eigen::Matrix3d> frames;      ///< per sample: columns d, n x d, n
+    std::vector<double> frame_quality;        ///< per sample: lambda1 / lambda2 of the frame
+    std::vector<Eigen::VectorXf> spin;        ///< per sample: unit-length spin image
+    double spacing = 0;                       ///< mean distance of a sample to its nearest
     [[nodiscard]] Eigen::Vector3d point(int sample) const {
         return cloud.points[size_t(samples[size_t(sample)])].cast<double>();
     }

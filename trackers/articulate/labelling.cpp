@@ -11,9 +11,7 @@ namespace {
 
 using Graph = maxflow::Graph<double, double, double>;
 
-bool active(const LabellingProblem& p, int l) {
-    return p.active.empty() || p.active[size_t(l)];
-}
+bool active(const LabellingProblem& p, int l) { return p.active.empty() || p.active[size_t(l)]; }
 
 /// Builds the move's binary energy: x_i = 0 keeps labels[i], x_i = 1 takes alpha. Unary costs
 /// in e0/e1, pairwise tables (A = E00, B = E01, C = E10, D = E11) through `pair`.
@@ -120,11 +118,11 @@ std::vector<int> brute_force_move(const LabellingProblem& p, int alpha,
     };
     std::vector<double> e0, e1;
     std::vector<Table> tables;
-    move_energy(p, alpha, labels, e0, e1, [&](int i, int j, double A, double B, double C,
-                                              double D) {
-        if (A + D > B + C) A = B + C - D;  // the same submodular move energy
-        tables.push_back({i, j, A, B, C, D});
-    });
+    move_energy(p, alpha, labels, e0, e1,
+                [&](int i, int j, double A, double B, double C, double D) {
+                    if (A + D > B + C) A = B + C - D;  // the same submodular move energy
+                    tables.push_back({i, j, A, B, C, D});
+                });
     double best = 1e300;
     unsigned arg = 0;
     for (unsigned x = 0; x < (1u << p.nodes); ++x) {

@@ -6,8 +6,8 @@
 #include <numeric>
 #include <random>
 
-#include <nanoflann.hpp>
 #include <tbb/parallel_for.h>
+#include <nanoflann.hpp>
 
 #include "icp/se3.hpp"
 
@@ -44,8 +44,8 @@ std::vector<Eigen::Isometry3d> sample_motions(const Shape& source, const Shape& 
             const Eigen::Vector3d q = target.point(j);
             for (int s = 0; s < 2; ++s) {
                 Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-                const Eigen::Matrix3d Ft = s ? Eigen::Matrix3d(target.frames[size_t(j)] * flip)
-                                             : target.frames[size_t(j)];
+                const Eigen::Matrix3d Ft =
+                    s ? Eigen::Matrix3d(target.frames[size_t(j)] * flip) : target.frames[size_t(j)];
                 T.linear() = Ft * source.frames[i].transpose();
                 T.translation() = q - T.linear() * p;
                 out.push_back(T);
@@ -66,8 +66,9 @@ struct Points6Adaptor {
         return false;
     }
 };
-using Tree6 = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Points6Adaptor>,
-                                                  Points6Adaptor, 6, unsigned>;
+using Tree6 =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Points6Adaptor>,
+                                        Points6Adaptor, 6, unsigned>;
 
 }  // namespace
 

@@ -29,7 +29,7 @@ struct MotionSpace {
 };
 
 struct MotionSamplingConfig {
-    int matches_per_point = 5;     ///< best spin-image matches tried per source sample
+    int matches_per_point = 5;       ///< best spin-image matches tried per source sample
     double min_frame_quality = 1.5;  ///< samples with a less distinct frame give no motion
 };
 
@@ -49,7 +49,7 @@ struct MeanShiftConfig {
 };
 
 struct Mode {
-    Vector6d centre;  ///< in motion-space units
+    Vector6d centre;     ///< in motion-space units
     double support = 0;  ///< points whose seed converged here, scaled to all points
 };
 

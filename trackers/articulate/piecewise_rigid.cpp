@@ -103,8 +103,8 @@ void JointTerm::linearise(const icp::Model&, icp::NormalEquations& equations) co
 double JointTerm::cost(const icp::Model&, const Eigen::VectorXd&) const {
     double sum = 0;
     for (const auto& j : joints_)
-        sum += j.weight *
-               (model_->transform(j.a) * j.x - model_->transform(j.b) * j.x).squaredNorm();
+        sum +=
+            j.weight * (model_->transform(j.a) * j.x - model_->transform(j.b) * j.x).squaredNorm();
     return weight_ * sum;
 }
 
