@@ -9,6 +9,7 @@ packages=(
   libeigen3-dev libopenvdb-dev libboost-iostreams-dev libopencv-dev libembree-dev
   libopenmesh-dev libtinygltf-dev libtbb-dev
   libcli11-dev nlohmann-json3-dev libnanoflann-dev libgtest-dev libbenchmark-dev
+  libmaxflow-dev  # Boykov-Kolmogorov max-flow (GPL-3): the graph cuts of vscan articulate
 )
 for arg in "$@"; do
   case "$arg" in

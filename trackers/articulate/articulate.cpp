@@ -108,14 +108,13 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     for (size_t i = 0; i < motions.size(); ++i) encoded[i] = space.encode(motions[i]);
     const std::vector<Mode> modes = mean_shift(encoded, config.mean_shift);
     R.modes = modes.size();
-    const int L = std::min<int>(config.max_labels, int(modes.size()));
+    int L = std::min<int>(config.max_labels, int(modes.size()));
     std::vector<Eigen::Isometry3d> label_motion(static_cast<size_t>(L)),
         label_inverse(static_cast<size_t>(L));
     for (int l = 0; l < L; ++l) {
         label_motion[size_t(l)] = space.decode(modes[size_t(l)].centre);
         label_inverse[size_t(l)] = label_motion[size_t(l)].inverse();
     }
-    R.candidates = label_motion;
     R.seconds.clustering = since(t);
 
     // 4. Labelling of both shapes' samples: nodes [0, ns) source, [ns, ns + nt) target.
@@ -131,26 +130,31 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     P.data.assign(size_t(P.nodes) * size_t(L), 1.0);
     P.partner.assign(size_t(P.nodes) * size_t(L), -1);
     P.consistency = config.consistency;
-    // Data cost and partner of sample i of `from` under motion M into `to`.
+    // Data cost of a point p with normal n moved by M onto `to` (and where it lands).
+    const auto point_cost = [&](const icp::KdTreeSearch& to, const Eigen::Vector3d& p,
+                                const Eigen::Vector3d& n, const Eigen::Isometry3d& M,
+                                Eigen::Vector3f& y) {
+        y = (M * p).cast<float>();
+        icp::Match hit;
+        if (!to.find(y, tau2, hit)) return 1.0;
+        const double c =
+            hit.normal.allFinite() ? (M.linear() * n).dot(hit.normal.cast<double>()) : 1.0;
+        if (c < cos_max) return 1.0;
+        return std::min(1.0, double(hit.distance_sq) / (tau * tau) +
+                                 config.normal_cost * (1.0 - c) / (1.0 - cos_max));
+    };
+    // Data costs and partners of the samples of `from` under every label's motion M.
     const auto fill = [&](const Shape& from, const icp::KdTreeSearch& to_dense,
                           const icp::KdTreeSearch& to_samples, int offset, int partner_offset,
                           const std::vector<Eigen::Isometry3d>& M) {
         tbb::parallel_for(size_t(0), from.samples.size(), [&](size_t i) {
             const Eigen::Vector3d p = from.point(int(i)), n = from.normal(int(i));
             for (int l = 0; l < L; ++l) {
-                const Eigen::Vector3f y = (M[size_t(l)] * p).cast<float>();
-                const Eigen::Vector3d m = M[size_t(l)].linear() * n;
-                icp::Match hit;
-                double cost = 1.0;
-                if (to_dense.find(y, tau2, hit)) {
-                    const double c =
-                        hit.normal.allFinite() ? m.dot(hit.normal.cast<double>()) : 1.0;
-                    if (c >= cos_max)
-                        cost = std::min(1.0, double(hit.distance_sq) / (tau * tau) +
-                                                 config.normal_cost * (1.0 - c) / (1.0 - cos_max));
-                }
+                Eigen::Vector3f y;
+                const double cost = point_cost(to_dense, p, n, M[size_t(l)], y);
                 const size_t k = (size_t(offset) + i) * size_t(L) + size_t(l);
                 P.data[k] = cost;
+                P.partner[k] = -1;
                 icp::Match near;
                 if (cost < 1.0 && to_samples.find(y, tau2, near))
                     P.partner[k] = partner_offset + near.index;
@@ -158,7 +162,86 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         });
     };
     fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
+    // Patch proposals: the modes are averages of noisy one-match motions and miss small parts
+    // (a lower leg: a thin cylinder's frames slide along it). Patches of source samples around
+    // evenly spread seeds are each fitted by ICP from the labels that fit them best, and the
+    // fitted motion is a new label where no label is within one bandwidth of it.
+    if (config.patches > 0) {
+        std::vector<int> seeds;
+        {
+            std::vector<Eigen::Vector3f> pts;
+            for (size_t i = 0; i < ns; ++i) pts.push_back(S.point(int(i)).cast<float>());
+            seeds = farthest_point_samples(pts, config.patches);
+        }
+        std::vector<Eigen::Isometry3d> found(seeds.size());
+        std::vector<double> found_cost(seeds.size(), 2.0);
+        tbb::parallel_for(size_t(0), seeds.size(), [&](size_t k) {
+            std::vector<unsigned> patch;
+            source_samples.within(S.point(seeds[k]).cast<float>(),
+                                  float(config.patch_radius * D), patch);
+            if (patch.size() < 8) return;
+            std::vector<std::pair<double, int>> fit(static_cast<size_t>(L));
+            for (int l = 0; l < L; ++l) {
+                double sum = 0;
+                for (unsigned i : patch) sum += P.data[size_t(i) * size_t(L) + size_t(l)];
+                fit[size_t(l)] = {sum, l};
+            }
+            const int starts = std::min(config.patch_starts, L);
+            std::partial_sort(fit.begin(), fit.begin() + starts, fit.end());
+            std::vector<Eigen::Vector3f> pts, nrm;
+            for (unsigned i : patch) {
+                pts.push_back(S.point(int(i)).cast<float>());
+                nrm.push_back(S.normal(int(i)).cast<float>());
+            }
+            icp::DataTermConfig data;
+            data.plane_weight = 1.0;
+            data.point_weight = 0.1;
+            data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(0.25 * tau)};
+            data.max_distance = float(tau);
+            data.max_normal_angle_deg = config.max_normal_angle_deg;
+            for (int r = 0; r < starts; ++r) {
+                icp::RigidModel model(pts, label_motion[size_t(fit[size_t(r)].second)], S.spacing,
+                                      &nrm);
+                icp::PointToTargetTerm term(*T.tree, data);
+                icp::SolverConfig sc;
+                sc.max_iterations = 10;
+                sc.min_residuals = 6;
+                (void)icp::minimise(model, {&term}, sc);
+                double cost = 0;
+                for (unsigned i : patch) {
+                    Eigen::Vector3f y;
+                    cost += point_cost(*T.tree, S.point(int(i)), S.normal(int(i)),
+                                       model.transform(), y);
+                }
+                cost /= double(patch.size());
+                if (cost < found_cost[k]) found_cost[k] = cost, found[k] = model.transform();
+            }
+        });
+        std::vector<size_t> order(seeds.size());
+        std::iota(order.begin(), order.end(), size_t(0));
+        std::stable_sort(order.begin(), order.end(),
+                         [&](size_t a, size_t b) { return found_cost[a] < found_cost[b]; });
+        std::vector<Vector6d> known;
+        for (const auto& M : label_motion) known.push_back(space.encode(M));
+        for (size_t k : order) {
+            if (found_cost[k] > config.patch_max_cost) break;
+            const Vector6d v = space.encode(found[k]);
+            bool fresh = true;
+            for (const auto& u : known) fresh = fresh && (u - v).norm() > 1.0;
+            if (!fresh) continue;
+            known.push_back(v);
+            label_motion.push_back(found[k]);
+            label_inverse.push_back(found[k].inverse());
+            ++R.proposals;
+        }
+        L = int(label_motion.size());
+        P.labels = L;
+        P.data.assign(size_t(P.nodes) * size_t(L), 1.0);
+        P.partner.assign(size_t(P.nodes) * size_t(L), -1);
+        fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
+    }
     fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+    R.candidates = label_motion;
     const double max_len = 3.0 * std::max(S.spacing, T.spacing);
     P.edges = sample_edges(source_samples, config.neighbours, max_len, 0);
     const size_t source_edges = P.edges.size();
