@@ -166,7 +166,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     // (a lower leg: a thin cylinder's frames slide along it). Patches of source samples around
     // evenly spread seeds are each fitted by ICP from the labels that fit them best, and the
     // fitted motion is a new label where no label is within one bandwidth of it.
-    if (config.patches > 0) {
+    const auto propose = [&](const std::vector<int>* current) {
         std::vector<int> seeds;
         {
             std::vector<Eigen::Vector3f> pts;
@@ -188,6 +188,21 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             }
             const int starts = std::min(config.patch_starts, L);
             std::partial_sort(fit.begin(), fit.begin() + starts, fit.end());
+            std::vector<int> start;
+            for (int r = 0; r < starts; ++r) start.push_back(fit[size_t(r)].second);
+            if (current) {
+                // After a labelling, also the motions of the parts around the patch (a lower
+                // leg from its thigh's motion).
+                std::vector<unsigned> around;
+                source_samples.within(S.point(seeds[k]).cast<float>(),
+                                      float(2 * config.patch_radius * D), around);
+                for (unsigned i : around) {
+                    const int l = (*current)[i];
+                    if (std::find(start.begin(), start.end(), l) == start.end() &&
+                        int(start.size()) < 2 * config.patch_starts)
+                        start.push_back(l);
+                }
+            }
             std::vector<Eigen::Vector3f> pts, nrm;
             for (unsigned i : patch) {
                 pts.push_back(S.point(int(i)).cast<float>());
@@ -199,9 +214,8 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(0.25 * tau)};
             data.max_distance = float(tau);
             data.max_normal_angle_deg = config.max_normal_angle_deg;
-            for (int r = 0; r < starts; ++r) {
-                icp::RigidModel model(pts, label_motion[size_t(fit[size_t(r)].second)], S.spacing,
-                                      &nrm);
+            for (int l : start) {
+                icp::RigidModel model(pts, label_motion[size_t(l)], S.spacing, &nrm);
                 icp::PointToTargetTerm term(*T.tree, data);
                 icp::SolverConfig sc;
                 sc.max_iterations = 10;
@@ -239,7 +253,8 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         P.data.assign(size_t(P.nodes) * size_t(L), 1.0);
         P.partner.assign(size_t(P.nodes) * size_t(L), -1);
         fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
-    }
+    };
+    if (config.patches > 0) propose(nullptr);
     fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
     R.candidates = label_motion;
     const double max_len = 3.0 * std::max(S.spacing, T.spacing);
@@ -307,6 +322,15 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             label_inverse[size_t(l)] = model.transform().inverse();
         });
         fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
+        fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+        const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
+        R.expansion.cycles += more.cycles;
+        R.expansion.moves += more.moves;
+    }
+    // A second round of proposals from the labelling's own motions (a lower leg's patch now
+    // starts from its thigh's motion), then expand again.
+    if (config.patches > 0 && config.proposal_rounds > 1) {
+        propose(&labels);
         fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
         const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
         R.expansion.cycles += more.cycles;

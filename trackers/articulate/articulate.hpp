@@ -45,6 +45,7 @@ struct ArticulateConfig {
     double patch_radius = 0.06;   ///< their radius, fraction of the diagonal
     int patch_starts = 4;         ///< ICP runs per patch, from the labels that fit it best
     double patch_max_cost = 0.3;  ///< a fitted patch's mean data cost must be below this
+    int proposal_rounds = 2;      ///< before the labelling, and again after it
     double truncation = 0.04;  ///< tau, fraction of the diagonal
     double max_normal_angle_deg = 60;  ///< a moved sample whose normal differs more is a miss
     /// Part of the data cost from the normals' disagreement: + normal_cost (1 - cos theta) /
