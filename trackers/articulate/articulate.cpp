@@ -143,6 +143,8 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         return std::min(1.0, double(hit.distance_sq) / (tau * tau) +
                                  config.normal_cost * (1.0 - c) / (1.0 - cos_max));
     };
+    // Where each node lands under each label's motion (nodes x labels, as P.data).
+    std::vector<Eigen::Vector3f> moved;
     // Data costs and partners of the samples of `from` under every label's motion M.
     const auto fill = [&](const Shape& from, const icp::KdTreeSearch& to_dense,
                           const icp::KdTreeSearch& to_samples, int offset, int partner_offset,
@@ -154,6 +156,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 const double cost = point_cost(to_dense, p, n, M[size_t(l)], y);
                 const size_t k = (size_t(offset) + i) * size_t(L) + size_t(l);
                 P.data[k] = cost;
+                moved[k] = y;
                 P.partner[k] = -1;
                 icp::Match near;
                 if (cost < 1.0 && to_samples.find(y, tau2, near))
@@ -161,6 +164,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             }
         });
     };
+    moved.assign(size_t(P.nodes) * size_t(L), Eigen::Vector3f::Zero());
     fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
     // Patch proposals: the modes are averages of noisy one-match motions and miss small parts
     // (a lower leg: a thin cylinder's frames slide along it). Patches of source samples around
@@ -177,8 +181,8 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         std::vector<double> found_cost(seeds.size(), 2.0);
         tbb::parallel_for(size_t(0), seeds.size(), [&](size_t k) {
             std::vector<unsigned> patch;
-            source_samples.within(S.point(seeds[k]).cast<float>(),
-                                  float(config.patch_radius * D), patch);
+            source_samples.within(S.point(seeds[k]).cast<float>(), float(config.patch_radius * D),
+                                  patch);
             if (patch.size() < 8) return;
             std::vector<std::pair<double, int>> fit(static_cast<size_t>(L));
             for (int l = 0; l < L; ++l) {
@@ -252,6 +256,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         P.labels = L;
         P.data.assign(size_t(P.nodes) * size_t(L), 1.0);
         P.partner.assign(size_t(P.nodes) * size_t(L), -1);
+        moved.assign(size_t(P.nodes) * size_t(L), Eigen::Vector3f::Zero());
         fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
     };
     if (config.patches > 0) propose(nullptr);
@@ -266,14 +271,16 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     for (size_t i = 0; i < ns; ++i) node_point[i] = S.point(int(i));
     for (size_t j = 0; j < nt; ++j) node_point[ns + j] = T.point(int(j));
     const double spacing = std::max(S.spacing, 1e-12 * D);
+    std::vector<float> edge_length(P.edges.size());
+    for (size_t e = 0; e < P.edges.size(); ++e)
+        edge_length[e] =
+            float((node_point[size_t(P.edges[e].a)] - node_point[size_t(P.edges[e].b)]).norm());
     P.pairwise = [&](int e, int a, int b) -> double {
         if (a == b) return 0.0;
         const auto& E = P.edges[size_t(e)];
-        const auto& M = size_t(e) < source_edges ? label_motion : label_inverse;
-        const Eigen::Vector3d& x = node_point[size_t(E.a)];
-        const Eigen::Vector3d& y = node_point[size_t(E.b)];
-        const double stretch =
-            std::abs((M[size_t(a)] * x - M[size_t(b)] * y).norm() - (x - y).norm());
+        const Eigen::Vector3f& ya = moved[size_t(E.a) * size_t(L) + size_t(a)];
+        const Eigen::Vector3f& yb = moved[size_t(E.b) * size_t(L) + size_t(b)];
+        const double stretch = std::abs(double((ya - yb).norm() - edge_length[size_t(e)]));
         return config.smoothness *
                std::min(config.smoothness_cap, config.potts + stretch / spacing);
     };
@@ -288,6 +295,23 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         }
         return arg;
     };
+    // Only labels that could make a part are expanded: those that lay at least the smallest
+    // part's worth of source samples well (cost < 1/2) on the target, and those in use.
+    const int min_count = std::max(3, int(std::ceil(config.min_part * double(ns))));
+    const auto plausible = [&](const std::vector<int>* current) {
+        P.active.assign(size_t(L), 0);
+        for (int l = 0; l < L; ++l) {
+            int good = 0;
+            for (size_t i = 0; i < ns && good < min_count; ++i)
+                good += P.data[i * size_t(L) + size_t(l)] < 0.5;
+            P.active[size_t(l)] = good >= min_count;
+        }
+        if (current)
+            for (int l : *current) P.active[size_t(l)] = 1;
+        if (std::none_of(P.active.begin(), P.active.end(), [](char c) { return c != 0; }))
+            P.active.clear();  // nothing fits well: let every label compete
+    };
+    plausible(nullptr);
     for (int i = 0; i < P.nodes; ++i) labels[size_t(i)] = best_label(i);
     R.initial_energy = energy(P, labels);
     R.expansion = alpha_expansion(P, labels, config.max_cycles);
@@ -323,6 +347,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         });
         fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
         fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+        plausible(&labels);
         const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
         R.expansion.cycles += more.cycles;
         R.expansion.moves += more.moves;
@@ -332,12 +357,12 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     if (config.patches > 0 && config.proposal_rounds > 1) {
         propose(&labels);
         fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+        plausible(&labels);
         const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
         R.expansion.cycles += more.cycles;
         R.expansion.moves += more.moves;
     }
     // Drop labels that cover too few source samples, re-expand with the rest.
-    const int min_count = std::max(3, int(std::ceil(config.min_part * double(ns))));
     for (int round = 0; round < 4; ++round) {
         std::vector<int> count(size_t(L), 0);
         for (size_t i = 0; i < ns; ++i) ++count[size_t(labels[i])];

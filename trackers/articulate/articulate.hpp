@@ -38,15 +38,15 @@ namespace vscan::articulate {
 struct ArticulateConfig {
     FeatureConfig features;
     MotionSamplingConfig sampling;
-    double bandwidth = 0.02;   ///< mean-shift bandwidth h, fraction of the source's diagonal
-    double lever = 0.25;       ///< rho, fraction of the diagonal
-    int max_labels = 40;       ///< strongest modes kept as labels
+    double bandwidth = 0.02;      ///< mean-shift bandwidth h, fraction of the source's diagonal
+    double lever = 0.25;          ///< rho, fraction of the diagonal
+    int max_labels = 40;          ///< strongest modes kept as labels
     int patches = 150;            ///< patch proposals: seeds (0: none)
     double patch_radius = 0.06;   ///< their radius, fraction of the diagonal
     int patch_starts = 4;         ///< ICP runs per patch, from the labels that fit it best
     double patch_max_cost = 0.3;  ///< a fitted patch's mean data cost must be below this
     int proposal_rounds = 2;      ///< before the labelling, and again after it
-    double truncation = 0.04;  ///< tau, fraction of the diagonal
+    double truncation = 0.04;     ///< tau, fraction of the diagonal
     double max_normal_angle_deg = 60;  ///< a moved sample whose normal differs more is a miss
     /// Part of the data cost from the normals' disagreement: + normal_cost (1 - cos theta) /
     /// (1 - cos theta_max), so that a motion that lays a surface on the other shape at the
@@ -81,7 +81,7 @@ struct ArticulateResult {
     std::vector<Eigen::Vector3d> points, normals;  ///< the source moved, in its order
     size_t source_samples = 0, target_samples = 0;
     size_t motions = 0, modes = 0, labels_used = 0;  ///< sampled, found, kept by the labelling
-    size_t proposals = 0;  ///< labels added by patch proposals
+    size_t proposals = 0;                            ///< labels added by patch proposals
     EnergyTerms initial_energy, final_energy;        ///< of the labelling
     ExpansionReport expansion;
     icp::SolverReport refinement;  ///< empty when not refined
