@@ -119,28 +119,30 @@ Eigen::VectorXf spin_image(const icp::PointCloud& cloud, const std::vector<unsig
 namespace {
 
 /// Frame of a sample: normal n, and d the direction in the tangent plane along which the
-/// neighbours' normals vary most (the direction of largest curvature); quality lambda1/lambda2.
+/// neighbours' normals vary most (the direction of largest curvature); quality lambda1/lambda2
+/// of the tangent covariance of the neighbours' normals, 0 where they hardly vary (a flat
+/// patch: no direction is distinct). Computed in an orthonormal tangent basis, so that d is
+/// exactly tangent and the frame a rotation whatever the normals' round-off.
 void sample_frame(const icp::PointCloud& cloud, const std::vector<unsigned>& neighbours,
-                  const Eigen::Vector3d& n, Eigen::Matrix3d& frame, double& quality) {
-    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - n * n.transpose();
-    Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+                  const Eigen::Vector3d& normal, Eigen::Matrix3d& frame, double& quality) {
+    const Eigen::Vector3d n = normal.normalized();
+    const Eigen::Vector3d u = n.unitOrthogonal(), v = n.cross(u);
+    Eigen::Matrix2d C = Eigen::Matrix2d::Zero();
     for (unsigned k : neighbours) {
-        const Eigen::Vector3d m = P * cloud.normals[k].cast<double>();
-        C += m * m.transpose();
+        const Eigen::Vector3d m = cloud.normals[k].cast<double>();
+        const Eigen::Vector2d t(u.dot(m), v.dot(m));
+        C += t * t.transpose();
     }
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
-    // The normal direction has eigenvalue ~0 (projected out); the tangent ones are the top two.
-    Eigen::Vector3d d = es.eigenvectors().col(2);
-    d = (P * d);
-    if (d.norm() < 1e-9) {  // no variation: any tangent direction
-        d = n.unitOrthogonal();
-    }
-    d.normalize();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(C);
+    const Eigen::Vector2d e = es.eigenvectors().col(1);  // largest eigenvalue
+    const Eigen::Vector3d d = (e.x() * u + e.y() * v).normalized();
     frame.col(0) = d;
     frame.col(1) = n.cross(d);
     frame.col(2) = n;
-    const double l1 = es.eigenvalues()(2), l2 = es.eigenvalues()(1);
-    quality = l1 / std::max(l2, 1e-12 * std::max(l1, 1e-300));
+    const double l1 = es.eigenvalues()(1), l2 = es.eigenvalues()(0);
+    // Normals within ~0.5 degrees of n on average (sin^2 below 1e-4): flat.
+    const double flat = 1e-4 * double(std::max<size_t>(1, neighbours.size()));
+    quality = l1 < flat ? 0.0 : l1 / std::max(l2, 1e-12 * l1);
 }
 
 }  // namespace
