@@ -144,19 +144,17 @@ TEST(Features, BoxEdgesGiveDistinctFrames) {
         EXPECT_TRUE(std::abs(len - 1.0f) < 1e-4f || len == 0.0f) << i;
         distinct += S.frame_quality[i] >= MotionSamplingConfig{}.min_frame_quality;
     }
-    EXPECT_GT(distinct, S.samples.size() / 2);  // 1190
+    EXPECT_GT(distinct, S.samples.size() / 2);  // 1174
     const size_t flat = flat_samples(S).size();
     EXPECT_GT(flat, 100u);  // 297: the middle of the large faces
     EXPECT_LT(distinct, S.samples.size() - flat / 2);
 }
 
-// Disabled: fails today (features.cpp, sample_frame). The normal n is a float cast to double,
-// |n| = 1 + 2.4e-8, so P = I - n n^T leaves a 1e-7 n in P n_k: where the neighbours' normals
-// all equal n, C's largest eigenvector is n itself, the 1e-9 guard on P d does not catch it,
-// and the frame's columns are (n, 0, n) (determinant 1.7e-4); and quality = lambda1 /
-// max(lambda2, 1e-12 lambda1) has no floor on lambda1, so this lambda1 of 1e-13 gives quality
-// 1e12, the most distinct there is. 16 of the boxes' 1500 samples get such a frame, and
-// sample_motions turns them into "motions" whose linear part is singular.
+// Every frame is a rotation and a flat patch gives no distinct frame. (Before 1d064a2 the
+// normal, a float cast to double with |n| = 1 + 2.4e-8, was projected out imperfectly: where
+// the neighbours' normals all equalled n the frame came out as (n, 0, n), determinant 1.7e-4,
+// and with no floor on lambda1 (1e-13 there) its quality was 1e12, the most distinct there is:
+// 16 of these 1500 samples.)
 TEST(Features, FlatNeighbourhoodsGiveNoFrame) {
     const Shape S = build_shape(shape_points(hinged_boxes(0.0, 1).mesh), FeatureConfig{});
     for (size_t i = 0; i < S.samples.size(); ++i) {
@@ -180,13 +178,12 @@ TEST(RegisterArticulated, HingedBoxesPartByPart) {
     // parts to the true pair at once, which only the hinge's smoothness cost tells apart); the
     // slanted ends break the symmetries (articulate_shapes.hpp).
     //
-    // Measured with the default config: rotation errors 0.17 and 0.42 degrees, translation
-    // errors at the boxes' centroids 0.06% and 0.43% of the diagonal (seeds 1 to 10 of the
-    // source: at most 0.81 degrees and 0.43%). Most of that is the refinement's joint term:
-    // with joint_weight = 0 the errors are 0.02 and 0.01 degrees, 0.004% of the diagonal, and
-    // without refinement 0.09 and 0.06 degrees. Its joints are all the seam's edge midpoints
-    // within tau / 2 of both motions' images, up to ~0.028 from the hinge axis, where the true
-    // motions put them 2 r sin(20 deg) ~ 0.019 apart.
+    // Measured with the default config: rotation errors 0.005 and 0.022 degrees, translation
+    // errors at the boxes' centroids 0.013% and 0.003% of the diagonal (without refinement
+    // 0.09 and 0.06 degrees). The joint term holds one point per hinge, on the axis of the two
+    // parts' relative motion; when it held every seam-edge midpoint near both motions' images
+    // (up to 0.028 from the axis, where the true motions put them 0.019 apart) the errors were
+    // 0.17 and 0.42 degrees and 0.43% of the diagonal.
     const auto source = hinged_boxes(0.0, 1);
     const auto target = hinged_boxes(40.0, 2, 3000, hinged_placement());
     const icp::PointCloud sp = shape_points(source.mesh), tp = shape_points(target.mesh);
@@ -253,11 +250,11 @@ TEST(RegisterArticulated, BadInputIsRefused) {
                  std::runtime_error);
 }
 
-// Disabled: fails today, for the reason Features.DISABLED_FlatNeighbourhoodsGiveNoFrame gives:
-// a tilted plane's PCA normals differ by float round-off, 1368 of its 1500 samples get a
-// "distinct" frame, and register_articulated returns one part from ~25000 motions instead of
-// throwing. (BadInputIsRefused passes because its planes' normals are all exactly one float
-// vector, so that C = 0.)
+// A tilted plane's PCA normals differ by float round-off: no frame is distinct, no motion is
+// sampled. (Before 1d064a2, 1368 of its 1500 samples got a "distinct" frame, for the reason
+// Features.FlatNeighbourhoodsGiveNoFrame gives, and register_articulated returned one part
+// from ~25000 motions instead of throwing; BadInputIsRefused's planes have normals that are
+// all exactly one float vector, so C = 0 there either way.)
 TEST(RegisterArticulated, TiltedPlanesWithEstimatedNormalsAreRefused) {
     const auto plane = [](unsigned seed, const Eigen::Isometry3d& T) {
         std::mt19937 rng(seed);
@@ -293,11 +290,10 @@ TEST(RegisterArticulated, HorseGallopPair) {
     for (size_t i = 0; i < sp.size(); ++i)
         close += (r.points[i] - tp.points[i].cast<double>()).norm() < 0.05 * D;
     const double share = double(close) / double(sp.size());
-    // Measured 84.1% (15 parts; earlier states of the library gave 80-83%), short of the 85%
-    // the issue asks for: three lower-leg parts (about 1000 vertices) take the motion that lays
-    // them on the other leg, within 0.4% of the diagonal of the target's surface and 16-20% of
-    // their own place. Raise the bound to 0.85 once that is fixed.
-    EXPECT_GT(share, 0.80) << r.transforms.size() << " parts";
+    // Measured 86.7% (15 parts) at 1d064a2. Earlier states of the library gave 80-84%, where
+    // three lower-leg parts (about 1000 vertices) took the motion that lays them on the other
+    // leg: within 0.4% of the diagonal of the target's surface, 16-20% of their own place.
+    EXPECT_GT(share, 0.85) << r.transforms.size() << " parts";
 }
 
 }  // namespace

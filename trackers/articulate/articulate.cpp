@@ -141,7 +141,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             hit.normal.allFinite() ? (M.linear() * n).dot(hit.normal.cast<double>()) : 1.0;
         if (c < cos_max) return 1.0;
         return std::min(1.0, double(hit.distance_sq) / (tau * tau) +
-                                 config.normal_cost * (1.0 - c) / (1.0 - cos_max));
+                                 config.normal_cost * std::max(0.0, 1.0 - c) / (1.0 - cos_max));
     };
     // Where each node lands under each label's motion (nodes x labels, as P.data).
     std::vector<Eigen::Vector3f> moved;
@@ -403,24 +403,37 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     for (size_t i = 0; i < ns; ++i) sample_part[i] = part_of[size_t(labels[i])];
     std::vector<Eigen::Isometry3d> transforms;
     for (int l : used) transforms.push_back(label_motion[size_t(l)]);
-    // Joints: midpoints of source edges whose ends lie in different parts where both parts'
-    // motions take the midpoint to nearly one place (a hinge, not a misfit seam).
-    std::vector<Joint> joint_points;
-    std::map<std::pair<int, int>, std::pair<Eigen::Vector3d, int>> joint_sum;
+    // Joints: one per pair of parts whose seam (source edges between them) is a hinge: the
+    // point x that both motions take to one place, T_a x = T_b x, i.e. on the axis of the
+    // relative motion T_b^-1 T_a, chosen nearest the seam's centroid c:
+    //   min |(R - I) x + t|^2 + mu |x - c|^2   (R, t of T_b^-1 T_a; mu fixes x along the axis)
+    // kept where both motions put x within tau / 2 of each other and x lies within a sample
+    // few sample spacings (3) of the seam; else the seam is a misfit, not a joint.
+    std::map<std::pair<int, int>, std::pair<Eigen::Vector3d, int>> seam;
     for (size_t e = 0; e < source_edges; ++e) {
         const int a = sample_part[size_t(P.edges[e].a)], b = sample_part[size_t(P.edges[e].b)];
         if (a == b) continue;
-        const Eigen::Vector3d x =
-            0.5 * (node_point[size_t(P.edges[e].a)] + node_point[size_t(P.edges[e].b)]);
-        if ((transforms[size_t(a)] * x - transforms[size_t(b)] * x).norm() > 0.5 * tau) continue;
-        joint_points.push_back({std::min(a, b), std::max(a, b), x, 1.0});
-        auto& js = joint_sum[{std::min(a, b), std::max(a, b)}];
+        auto& js = seam[{std::min(a, b), std::max(a, b)}];
         if (js.second == 0) js.first.setZero();
-        js.first += x;
+        js.first += 0.5 * (node_point[size_t(P.edges[e].a)] + node_point[size_t(P.edges[e].b)]);
         js.second += 1;
     }
-    for (const auto& [ab, js] : joint_sum)
-        R.joints.push_back({ab.first, ab.second, js.first / double(js.second), double(js.second)});
+    for (const auto& [ab, js] : seam) {
+        if (js.second < 2) continue;
+        const Eigen::Vector3d c = js.first / double(js.second);
+        const Eigen::Isometry3d rel =
+            transforms[size_t(ab.second)].inverse() * transforms[size_t(ab.first)];
+        const Eigen::Matrix3d A = rel.linear() - Eigen::Matrix3d::Identity();
+        const double mu = 1e-2 * (A.transpose() * A).trace() / 3.0 + 1e-12;
+        const Eigen::Vector3d x = (A.transpose() * A + mu * Eigen::Matrix3d::Identity())
+                                      .ldlt()
+                                      .solve(-A.transpose() * rel.translation() + mu * c);
+        if ((transforms[size_t(ab.first)] * x - transforms[size_t(ab.second)] * x).norm() >
+                0.5 * tau ||
+            (x - c).norm() > 3.0 * spacing)
+            continue;
+        R.joints.push_back({ab.first, ab.second, x, double(js.second)});
+    }
     R.seconds.labelling = since(t);
 
     // 5. Refinement: per-part ICP with joints.
@@ -447,11 +460,12 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         data.max_normal_angle_deg = config.max_normal_angle_deg;
         icp::PointToTargetTerm forward(*T.tree, data, 1.0 / double(pts.size()));
         icp::TargetToModelTerm backward(sample_cloud(T), data, 1.0 / double(nt));
-        JointTerm joints(model, joint_points,
-                         config.joint_weight / double(std::max<size_t>(1, joint_points.size())));
+        double seam_edges = 0;
+        for (const auto& j : R.joints) seam_edges += j.weight;
+        JointTerm joints(model, R.joints, config.joint_weight / std::max(1.0, seam_edges));
         std::vector<icp::Term*> terms = {&forward};
         if (!std::getenv("NOBACK")) terms.push_back(&backward);
-        if (!joint_points.empty()) terms.push_back(&joints);
+        if (!R.joints.empty()) terms.push_back(&joints);
         icp::SolverConfig sc;
         sc.max_iterations = config.refine_iterations;
         sc.tolerance = 1e-4;

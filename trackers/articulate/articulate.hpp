@@ -64,7 +64,7 @@ struct ArticulateConfig {
     int refits = 2;            ///< rounds of re-estimating the labels' motions and re-expanding
     bool refine = true;        ///< per-part ICP after the labelling
     int refine_points = 4000;  ///< source points in the refinement (farthest-point sampled)
-    double joint_weight = 0.1;
+    double joint_weight = 1.0;
     int refine_iterations = 30;
     MeanShiftConfig mean_shift;
 };

@@ -140,7 +140,8 @@ void sample_frame(const icp::PointCloud& cloud, const std::vector<unsigned>& nei
     frame.col(1) = n.cross(d);
     frame.col(2) = n;
     const double l1 = es.eigenvalues()(1), l2 = es.eigenvalues()(0);
-    // Normals within ~0.5 degrees of n on average (sin^2 below 1e-4): flat.
+    // Normals within ~0.6 degrees of n on average (sin^2 below 1e-4): flat, whatever the
+    // round-off of estimated normals (~1e-7 rad) makes of the ratio.
     const double flat = 1e-4 * double(std::max<size_t>(1, neighbours.size()));
     quality = l1 < flat ? 0.0 : l1 / std::max(l2, 1e-12 * l1);
 }
