@@ -21,9 +21,10 @@ JOBS="${JOBS:-2}"
 # 20000-point BlobTests that carry Sparse ICP (150-160 s each under ASan, 5 s in the release
 # build): SmallBlob.SparseIcpRecoversThirtyDegreesAndResistsOutliers runs the same code on 3000
 # points. NonRigid.HorseGallopWithLandmarks (real data, 28 s under ASan) runs the code that the
-# bent-tube tests already sanitize, and RegisterArticulated.HorseGallopPair (real data, 3 s in
-# the release build) the code that the hinged-boxes tests already sanitize.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
+# bent-tube tests already sanitize. RegisterArticulated.HorseGallopPair (real data, 45 s under
+# ASan) and CliArticulate.RegistersHingedBoxesAndWritesEveryOutput (34 s) run the registration
+# that RegisterArticulated.HingedBoxesPartByPart sanitizes; the CLI's bad-input test still runs.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
