@@ -232,7 +232,7 @@ Command add_articulate_command(CLI::App& app) {
         "nonrigid");
     c->add_option("SOURCE", a->source, "Shape to move")->required();
     c->add_option("TARGET", a->target, "Shape to move it onto")->required();
-    c->add_option("-o,--output", a->output, "SOURCE moved onto TARGET (.ply, .obj, .glb)")
+    c->add_option("-o,--output", a->output, "SOURCE moved onto TARGET (.ply, .obj, .off, .glb)")
         ->required();
     c->add_option("--labels", a->labels,
                   "Write one part index per source vertex (and colour OUT by part)");
@@ -240,7 +240,8 @@ Command add_articulate_command(CLI::App& app) {
     c->add_option("--refine", a->refine,
                   "After the labelling: rigid (per-part ICP with joints), nonrigid (then the "
                   "deformation graph from the parts), none")
-        ->capture_default_str();
+        ->capture_default_str()
+        ->check(CLI::IsMember({"rigid", "nonrigid", "none"}));
     c->add_flag("--json", a->json, "Print JSON: parts, sizes, energy terms, timings");
     c->add_flag("-q,--quiet", a->quiet, "No progress on stderr");
     add_articulate_options(c, a->config);
