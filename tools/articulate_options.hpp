@@ -3,6 +3,7 @@
 /// `vscan articulate` and `vscan articulate-bench` so that both read the same names and defaults.
 #include <CLI/CLI.hpp>
 
+#include "tools/deform_options.hpp"
 #include "trackers/articulate/articulate.hpp"
 
 namespace vscan::cli {
@@ -65,6 +66,16 @@ inline void add_articulate_options(CLI::App* c, articulate::ArticulateConfig& a)
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber)
         ->group(g);
+}
+
+/// The deformation graph's options (as in `vscan deform`), for --refine nonrigid, in their own
+/// help group.
+inline void add_nonrigid_refine_options(CLI::App* c, deform::NonRigidConfig& n) {
+    const size_t before = c->get_options().size();
+    add_nonrigid_options(c, n);
+    const auto options = c->get_options({});
+    for (size_t i = before; i < options.size(); ++i)
+        options[i]->group("Non-rigid refinement (--refine nonrigid; as in vscan deform)");
 }
 
 }  // namespace vscan::cli

@@ -13,7 +13,6 @@
 #include "io/mesh_io.hpp"
 #include "tools/articulate_options.hpp"
 #include "tools/commands.hpp"
-#include "tools/deform_options.hpp"
 #include "tools/progress.hpp"
 #include "trackers/articulate/articulate.hpp"
 #include "trackers/deform/nonrigid.hpp"
@@ -111,14 +110,20 @@ int run(const ArticulateArgs& a) {
     double nonrigid_seconds = 0;
     if (a.refine == "nonrigid") {
         if (!a.quiet) bar.show("non-rigid refinement", false);
-        deform::NonRigidRegistration reg(source, a.nonrigid);
-        std::vector<Eigen::Isometry3d> motion;
-        for (int p : r.labels) motion.push_back(r.transforms[size_t(p)]);
-        reg.initialise(motion);
-        const deform::NonRigidResult nr = reg.register_to(deform::make_target(target), {});
-        points = nr.vertices;
-        normals = nr.normals;
-        nonrigid_seconds = nr.seconds;
+        try {
+            deform::NonRigidRegistration reg(source, a.nonrigid);
+            std::vector<Eigen::Isometry3d> motion;
+            for (int p : r.labels) motion.push_back(r.transforms[size_t(p)]);
+            reg.initialise(motion);
+            const deform::NonRigidResult nr = reg.register_to(deform::make_target(target), {});
+            points = nr.vertices;
+            normals = nr.normals;
+            nonrigid_seconds = nr.seconds;
+        } catch (const std::exception& e) {
+            bar.break_line();
+            throw std::runtime_error("'" + a.source + "' onto '" + a.target +
+                                     "', non-rigid refinement: " + e.what());
+        }
     }
     bar.break_line();
     TriMesh out = source;
@@ -129,13 +134,14 @@ int run(const ArticulateArgs& a) {
         if (n.allFinite()) out.set_normal(v, {float(n.x()), float(n.y()), float(n.z())});
         if (!a.labels.empty()) out.set_color(v, part_colour(r.labels[size_t(v.idx())]));
     }
+    // The mesh first (the output that matters), then the text files.
+    write_mesh(a.output, out);
     if (!a.labels.empty()) {
         std::ostringstream s;
         for (int p : r.labels) s << p << '\n';
         write_file_atomically(a.labels, s.str());
     }
     if (!a.transforms.empty()) write_file_atomically(a.transforms, transforms_text(r));
-    write_mesh(a.output, out);
     if (a.json) {
         nlohmann::json parts = nlohmann::json::array();
         for (size_t p = 0; p < r.transforms.size(); ++p) {
@@ -245,6 +251,7 @@ Command add_articulate_command(CLI::App& app) {
     c->add_flag("--json", a->json, "Print JSON: parts, sizes, energy terms, timings");
     c->add_flag("-q,--quiet", a->quiet, "No progress on stderr");
     add_articulate_options(c, a->config);
+    add_nonrigid_refine_options(c, a->nonrigid);
     return {c, [a] {
                 try {
                     return run(*a);

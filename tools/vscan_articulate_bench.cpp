@@ -20,7 +20,6 @@
 #include "io/mesh_io.hpp"
 #include "tools/articulate_options.hpp"
 #include "tools/commands.hpp"
-#include "tools/deform_options.hpp"
 #include "trackers/articulate/articulate.hpp"
 #include "trackers/deform/nonrigid.hpp"
 #include "trackers/deform/perturb.hpp"
@@ -106,6 +105,21 @@ void add_noise(Resampled& r, double sigma, uint64_t seed) {
     icp::estimate_normals(r.cloud);  // noisy points, noisy normals: as a scanner would give
 }
 
+/// P of a perturbation "noiseP" (P > 0, % of the diagonal).
+double noise_percent(const std::string& kind) {
+    size_t used = 0;
+    double p = 0;
+    try {
+        p = std::stod(kind.substr(5), &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    if (used == 0 || used != kind.size() - 5 || !(p > 0))
+        throw std::invalid_argument("perturbation '" + kind +
+                                    "': want noiseP with P > 0 (% of the diagonal), e.g. noise0.5");
+    return p;
+}
+
 struct Row {
     std::string set, source, target, perturbation;
     double within5 = 0, oracle = 0, median = 0, hausdorff = 0, seconds = 0;
@@ -136,7 +150,7 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
     if (kind == "cut30")
         cut(t, 0.3, fnv1a(name + "/cut"));
     else if (kind.rfind("noise", 0) == 0)
-        add_noise(t, std::stod(kind.substr(5)) / 100.0 * D, fnv1a(name + "/noise"));
+        add_noise(t, noise_percent(kind) / 100.0 * D, fnv1a(name + "/noise"));
     else if (kind != "clean")
         throw std::invalid_argument("unknown perturbation '" + kind +
                                     "' (known: clean, cut30, noiseP with P in % of the diagonal)");
@@ -233,11 +247,13 @@ int run(const BenchArgs& a) {
         if (a.pairs == "all") {
             for (size_t i = 0; i < frames.size(); ++i)
                 for (size_t j = i + 1; j < frames.size(); ++j) pairs.push_back({i, j});
-        } else if (a.pairs.rfind("step", 0) == 0) {
+        } else if (a.pairs.rfind("step", 0) == 0 &&
+                   a.pairs.find_first_not_of("0123456789", 4) == std::string::npos &&
+                   a.pairs.size() > 4 && std::stoul(a.pairs.substr(4)) > 0) {
             const size_t step = size_t(std::stoul(a.pairs.substr(4)));
             for (size_t i = 0; i + step < frames.size(); ++i) pairs.push_back({i, i + step});
         } else {
-            throw std::invalid_argument("--pairs '" + a.pairs + "': want all or stepN");
+            throw std::invalid_argument("--pairs '" + a.pairs + "': want all or stepN (N >= 1)");
         }
         if (a.max_pairs > 0 && pairs.size() > size_t(a.max_pairs)) {
             // Spread the kept pairs over the list.
@@ -248,7 +264,14 @@ int run(const BenchArgs& a) {
         }
         for (const auto& kind : a.perturbations)
             for (const auto& [i, j] : pairs) {
-                const Row r = run_pair(a, set, frames[i], frames[j], kind);
+                Row r;
+                try {
+                    r = run_pair(a, set, frames[i], frames[j], kind);
+                } catch (const std::exception& e) {
+                    throw std::runtime_error(set + "/" + frames[i].filename().string() + ":" +
+                                             frames[j].filename().string() + " (" + kind +
+                                             "): " + e.what());
+                }
                 std::printf(
                     "%-13s %-14s %-14s %-7s within5 %6.2f%% (oracle %6.2f%%)  median %5.2f%%  "
                     "hausdorff %5.2f%%  parts %2d  %5.2f s\n",
@@ -335,6 +358,7 @@ Command add_articulate_bench_command(CLI::App& app) {
         ->capture_default_str()
         ->check(CLI::IsMember({"rigid", "nonrigid", "none"}));
     add_articulate_options(c, a->config);
+    add_nonrigid_refine_options(c, a->nonrigid);
     return {c, [a] {
                 try {
                     return run(*a);

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
 #include <map>
 #include <numeric>
 #include <stdexcept>
@@ -72,11 +71,24 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     // 1. Features.
     auto t = Clock::now();
     report("features", 1);
+    if (config.max_labels < 1 || config.neighbours < 1 || config.patch_starts < 0 ||
+        config.features.samples < 3)
+        throw std::invalid_argument(
+            "articulated registration needs max_labels >= 1, neighbours >= 1, patch_starts >= 0 "
+            "and samples >= 3");
+    if (!icp::normals_usable(source_cloud) || !icp::normals_usable(target_cloud))
+        throw std::invalid_argument(
+            "both shapes need one unit normal per point (shape_points gives them)");
     const double D = icp::bounding_diagonal(source_cloud);
     if (!(D > 0)) throw std::runtime_error("the source has no extent");
+    if (!(icp::bounding_diagonal(target_cloud) > 0))
+        throw std::runtime_error("the target has no extent");
     const Shape S = build_shape(source_cloud, config.features, D);
     const Shape T = build_shape(target_cloud, config.features, D);
     const size_t ns = S.samples.size(), nt = T.samples.size();
+    // The sample spacing, floored (coincident samples of a triangle soup give 0): the
+    // refinement's step test and the seams' lengths are in its units.
+    const double spacing = std::max(S.spacing, 1e-3 * D);
     R.source_samples = ns;
     R.target_samples = nt;
     R.seconds.features = since(t);
@@ -219,7 +231,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             data.max_distance = float(tau);
             data.max_normal_angle_deg = config.max_normal_angle_deg;
             for (int l : start) {
-                icp::RigidModel model(pts, label_motion[size_t(l)], S.spacing, &nrm);
+                icp::RigidModel model(pts, label_motion[size_t(l)], spacing, &nrm);
                 icp::PointToTargetTerm term(*T.tree, data);
                 icp::SolverConfig sc;
                 sc.max_iterations = 10;
@@ -261,8 +273,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     };
     if (config.patches > 0) propose(nullptr);
     fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
-    R.candidates = label_motion;
-    const double max_len = 3.0 * std::max(S.spacing, T.spacing);
+    const double max_len = 3.0 * std::max({S.spacing, T.spacing, spacing});
     P.edges = sample_edges(source_samples, config.neighbours, max_len, 0);
     const size_t source_edges = P.edges.size();
     for (const auto& e : sample_edges(target_samples, config.neighbours, max_len, int(ns)))
@@ -270,7 +281,6 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     std::vector<Eigen::Vector3d> node_point(size_t(P.nodes));
     for (size_t i = 0; i < ns; ++i) node_point[i] = S.point(int(i));
     for (size_t j = 0; j < nt; ++j) node_point[ns + j] = T.point(int(j));
-    const double spacing = std::max(S.spacing, 1e-12 * D);
     std::vector<float> edge_length(P.edges.size());
     for (size_t e = 0; e < P.edges.size(); ++e)
         edge_length[e] =
@@ -330,7 +340,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 pts.push_back(S.point(int(i)).cast<float>());
                 nrm.push_back(S.normal(int(i)).cast<float>());
             }
-            icp::RigidModel model(pts, label_motion[size_t(l)], S.spacing, &nrm);
+            icp::RigidModel model(pts, label_motion[size_t(l)], spacing, &nrm);
             icp::DataTermConfig data;
             data.plane_weight = 1.0;
             data.point_weight = 0.1;
@@ -362,6 +372,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         R.expansion.cycles += more.cycles;
         R.expansion.moves += more.moves;
     }
+    R.candidates = label_motion;
     // Drop labels that cover too few source samples, re-expand with the rest.
     for (int round = 0; round < 4; ++round) {
         std::vector<int> count(size_t(L), 0);
@@ -451,7 +462,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                                       std::numeric_limits<float>::infinity(), m);
             part.push_back(sample_part[size_t(m.index)]);
         }
-        PiecewiseRigidModel model(pts, nrm, part, transforms, S.spacing);
+        PiecewiseRigidModel model(pts, nrm, part, transforms, spacing);
         icp::DataTermConfig data;
         data.plane_weight = 1.0;
         data.point_weight = 0.1;
@@ -463,8 +474,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         double seam_edges = 0;
         for (const auto& j : R.joints) seam_edges += j.weight;
         JointTerm joints(model, R.joints, config.joint_weight / std::max(1.0, seam_edges));
-        std::vector<icp::Term*> terms = {&forward};
-        if (!std::getenv("NOBACK")) terms.push_back(&backward);
+        std::vector<icp::Term*> terms = {&forward, &backward};
         if (!R.joints.empty()) terms.push_back(&joints);
         icp::SolverConfig sc;
         sc.max_iterations = config.refine_iterations;

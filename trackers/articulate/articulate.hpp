@@ -7,8 +7,9 @@
 ///                  (source -> target and the inverse of target -> source; motions.hpp)
 ///  3. clustering   mean-shift in the 6D motion space; the strongest modes are the labels
 ///  4. labelling    every sample of both shapes gets a motion by alpha-expansion (labelling.hpp):
-///                  data   D_i(l) = min(d_i(l), tau)^2 / tau^2, d the distance from the moved
-///                         sample to the other shape (tau for incompatible normals), so that
+///                  data   D_i(l) = min(1, d^2 / tau^2 + C (1 - cos theta) / (1 - cos 60)),
+///                         d the distance from the moved sample to the other shape and theta
+///                         the angle of their normals (1 beyond tau or 60 degrees), so that
 ///                         missing data costs a bounded amount;
 ///                  smooth V_ij(a, b) = w_s min(1, potts + | |T_a p_i - T_b p_j| - |p_i - p_j| |
 ///                         / s) on neighbouring samples (s the sample spacing): a cut where two
@@ -16,7 +17,9 @@
 ///                  consistency w_c when sample i's motion moves it next to a sample of the
 ///                         other shape that carries another motion (target samples use the
 ///                         inverse motions);
-///                  labels covering too few samples are dropped and the rest re-expanded;
+///                  patch proposals (ICP of sample patches) add labels before and after
+///                  a first labelling, each used label's motion is re-estimated from its
+///                  samples, and labels covering too few samples are dropped;
 ///  5. refinement   per-part ICP on the core (PiecewiseRigidModel, point-to-plane both ways,
 ///                  JointTerm at the samples where two parts meet).
 /// Every point of the source then moves with the part of its nearest sample.

@@ -82,6 +82,7 @@ std::vector<int> farthest_point_samples(const std::vector<Eigen::Vector3f>& poin
             if (d < dist[i]) dist[i] = d;
             if (dist[i] > far) far = dist[i], arg = i;
         }
+        if (far <= 0) break;  // every point coincides with a sample already
         next = arg;
     }
     return out;
