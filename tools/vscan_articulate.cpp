@@ -111,11 +111,8 @@ int run(const ArticulateArgs& a) {
     if (a.refine == "nonrigid") {
         if (!a.quiet) bar.show("non-rigid refinement", false);
         try {
-            deform::NonRigidRegistration reg(source, a.nonrigid);
-            std::vector<Eigen::Isometry3d> motion;
-            for (int p : r.labels) motion.push_back(r.transforms[size_t(p)]);
-            reg.initialise(motion);
-            const deform::NonRigidResult nr = reg.register_to(deform::make_target(target), {});
+            const deform::NonRigidResult nr =
+                articulate::refine_nonrigid(source, r, deform::make_target(target), a.nonrigid);
             points = nr.vertices;
             normals = nr.normals;
             nonrigid_seconds = nr.seconds;

@@ -161,11 +161,8 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
         // The source as a mesh without faces: a Euclidean deformation graph over its points.
         TriMesh sm;
         for (const auto& p : s.cloud.points) sm.add_vertex({p.x(), p.y(), p.z()});
-        deform::NonRigidRegistration reg(sm, a.nonrigid);
-        std::vector<Eigen::Isometry3d> motion;
-        for (int p : r.labels) motion.push_back(r.transforms[size_t(p)]);
-        reg.initialise(motion);
-        const deform::NonRigidResult nr = reg.register_to(deform::make_target(t.cloud), {});
+        const deform::NonRigidResult nr =
+            articulate::refine_nonrigid(sm, r, deform::make_target(t.cloud), a.nonrigid);
         r.points = nr.vertices;
         r.seconds.total += nr.seconds;
     }

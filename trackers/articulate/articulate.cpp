@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 
 #include "icp/correspondence.hpp"
+#include "icp/linear_system.hpp"
 #include "icp/rigid_model.hpp"
 #include "icp/terms.hpp"
 #include "trackers/articulate/piecewise_rigid.hpp"
@@ -155,6 +156,30 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         return std::min(1.0, double(hit.distance_sq) / (tau * tau) +
                                  config.normal_cost * std::max(0.0, 1.0 - c) / (1.0 - cos_max));
     };
+    // The data term of the motion fits (patches, re-estimation, refinement): point-to-plane with
+    // a little point-to-point, a Welsch kernel of the given scale, the gate tau.
+    const auto data_config = [&](double kernel_scale) {
+        icp::DataTermConfig data;
+        data.plane_weight = 1.0;
+        data.point_weight = 0.1;
+        data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(kernel_scale)};
+        data.max_distance = float(tau);
+        data.max_normal_angle_deg = config.max_normal_angle_deg;
+        return data;
+    };
+    // The rigid motion that lays source points (with normals) on the target: 10 iterations of
+    // the core's solver from `start`.
+    const auto fit_rigid = [&](const std::vector<Eigen::Vector3f>& pts,
+                               const std::vector<Eigen::Vector3f>& nrm,
+                               const Eigen::Isometry3d& start) {
+        icp::RigidModel model(pts, start, spacing, &nrm);
+        icp::PointToTargetTerm term(*T.tree, data_config(0.25 * tau));
+        icp::SolverConfig sc;
+        sc.max_iterations = 10;
+        sc.min_residuals = 6;
+        (void)icp::minimise(model, {&term}, sc);
+        return model.transform();
+    };
     // Where each node lands under each label's motion (nodes x labels, as P.data).
     std::vector<Eigen::Vector3f> moved;
     // Data costs and partners of the samples of `from` under every label's motion M.
@@ -224,27 +249,15 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 pts.push_back(S.point(int(i)).cast<float>());
                 nrm.push_back(S.normal(int(i)).cast<float>());
             }
-            icp::DataTermConfig data;
-            data.plane_weight = 1.0;
-            data.point_weight = 0.1;
-            data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(0.25 * tau)};
-            data.max_distance = float(tau);
-            data.max_normal_angle_deg = config.max_normal_angle_deg;
             for (int l : start) {
-                icp::RigidModel model(pts, label_motion[size_t(l)], spacing, &nrm);
-                icp::PointToTargetTerm term(*T.tree, data);
-                icp::SolverConfig sc;
-                sc.max_iterations = 10;
-                sc.min_residuals = 6;
-                (void)icp::minimise(model, {&term}, sc);
+                const Eigen::Isometry3d fitted = fit_rigid(pts, nrm, label_motion[size_t(l)]);
                 double cost = 0;
                 for (unsigned i : patch) {
                     Eigen::Vector3f y;
-                    cost += point_cost(*T.tree, S.point(int(i)), S.normal(int(i)),
-                                       model.transform(), y);
+                    cost += point_cost(*T.tree, S.point(int(i)), S.normal(int(i)), fitted, y);
                 }
                 cost /= double(patch.size());
-                if (cost < found_cost[k]) found_cost[k] = cost, found[k] = model.transform();
+                if (cost < found_cost[k]) found_cost[k] = cost, found[k] = fitted;
             }
         });
         std::vector<size_t> order(seeds.size());
@@ -325,6 +338,12 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     for (int i = 0; i < P.nodes; ++i) labels[size_t(i)] = best_label(i);
     R.initial_energy = energy(P, labels);
     R.expansion = alpha_expansion(P, labels, config.max_cycles);
+    // Later expansions start from the current labelling and add to the report.
+    const auto expand_again = [&]() {
+        const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
+        R.expansion.cycles += more.cycles;
+        R.expansion.moves += more.moves;
+    };
     // Re-estimate each used label's motion from the samples it holds (point-to-plane ICP of
     // the source samples onto the target), recompute the costs and expand again: the modes
     // are averages of noisy frame motions, and a leg's precise motion is what tells it from a
@@ -340,27 +359,13 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 pts.push_back(S.point(int(i)).cast<float>());
                 nrm.push_back(S.normal(int(i)).cast<float>());
             }
-            icp::RigidModel model(pts, label_motion[size_t(l)], spacing, &nrm);
-            icp::DataTermConfig data;
-            data.plane_weight = 1.0;
-            data.point_weight = 0.1;
-            data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(0.25 * tau)};
-            data.max_distance = float(tau);
-            data.max_normal_angle_deg = config.max_normal_angle_deg;
-            icp::PointToTargetTerm term(*T.tree, data);
-            icp::SolverConfig sc;
-            sc.max_iterations = 10;
-            sc.min_residuals = 6;
-            (void)icp::minimise(model, {&term}, sc);
-            label_motion[size_t(l)] = model.transform();
-            label_inverse[size_t(l)] = model.transform().inverse();
+            label_motion[size_t(l)] = fit_rigid(pts, nrm, label_motion[size_t(l)]);
+            label_inverse[size_t(l)] = label_motion[size_t(l)].inverse();
         });
         fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
         fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
         plausible(&labels);
-        const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
-        R.expansion.cycles += more.cycles;
-        R.expansion.moves += more.moves;
+        expand_again();
     }
     // A second round of proposals from the labelling's own motions (a lower leg's patch now
     // starts from its thigh's motion), then expand again.
@@ -368,9 +373,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         propose(&labels);
         fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
         plausible(&labels);
-        const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
-        R.expansion.cycles += more.cycles;
-        R.expansion.moves += more.moves;
+        expand_again();
     }
     R.candidates = label_motion;
     // Drop labels that cover too few source samples, re-expand with the rest.
@@ -393,9 +396,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         P.active = active;
         for (int i = 0; i < P.nodes; ++i)
             if (!active[size_t(labels[size_t(i)])]) labels[size_t(i)] = best_label(i);
-        const ExpansionReport more = alpha_expansion(P, labels, config.max_cycles);
-        R.expansion.cycles += more.cycles;
-        R.expansion.moves += more.moves;
+        expand_again();
     }
     R.final_energy = energy(P, labels);
     R.expansion.final = R.final_energy;
@@ -436,9 +437,12 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             transforms[size_t(ab.second)].inverse() * transforms[size_t(ab.first)];
         const Eigen::Matrix3d A = rel.linear() - Eigen::Matrix3d::Identity();
         const double mu = 1e-2 * (A.transpose() * A).trace() / 3.0 + 1e-12;
-        const Eigen::Vector3d x = (A.transpose() * A + mu * Eigen::Matrix3d::Identity())
-                                      .ldlt()
-                                      .solve(-A.transpose() * rel.translation() + mu * c);
+        // Normal equations H x = b, solved by the core's dense solve (H dx = -g).
+        const Eigen::Matrix3d H = A.transpose() * A + mu * Eigen::Matrix3d::Identity();
+        const Eigen::Vector3d g = A.transpose() * rel.translation() - mu * c;
+        Eigen::Vector3d x;
+        double min_eigenvalue = 0, max_eigenvalue = 0;
+        if (!icp::solve_symmetric(H, g, 0.0, x, min_eigenvalue, max_eigenvalue)) continue;
         if ((transforms[size_t(ab.first)] * x - transforms[size_t(ab.second)] * x).norm() >
                 0.5 * tau ||
             (x - c).norm() > 3.0 * spacing)
@@ -463,12 +467,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             part.push_back(sample_part[size_t(m.index)]);
         }
         PiecewiseRigidModel model(pts, nrm, part, transforms, spacing);
-        icp::DataTermConfig data;
-        data.plane_weight = 1.0;
-        data.point_weight = 0.1;
-        data.kernel = icp::RobustKernel{icp::KernelType::Welsch, float(0.01 * D)};
-        data.max_distance = float(tau);
-        data.max_normal_angle_deg = config.max_normal_angle_deg;
+        const icp::DataTermConfig data = data_config(0.01 * D);
         icp::PointToTargetTerm forward(*T.tree, data, 1.0 / double(pts.size()));
         icp::TargetToModelTerm backward(sample_cloud(T), data, 1.0 / double(nt));
         double seam_edges = 0;
@@ -508,6 +507,17 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     });
     R.seconds.total = since(t_start);
     return R;
+}
+
+deform::NonRigidResult refine_nonrigid(const TriMesh& source, const ArticulateResult& result,
+                                       const deform::Target& target,
+                                       const deform::NonRigidConfig& config) {
+    deform::NonRigidRegistration reg(source, config);
+    std::vector<Eigen::Isometry3d> motion;
+    motion.reserve(result.labels.size());
+    for (int p : result.labels) motion.push_back(result.transforms[size_t(p)]);
+    reg.initialise(motion);  // checks the vertex count
+    return reg.register_to(target, {});
 }
 
 }  // namespace vscan::articulate

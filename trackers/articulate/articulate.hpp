@@ -35,6 +35,7 @@
 #include "trackers/articulate/labelling.hpp"
 #include "trackers/articulate/motions.hpp"
 #include "trackers/articulate/piecewise_rigid.hpp"
+#include "trackers/deform/nonrigid.hpp"
 
 namespace vscan::articulate {
 
@@ -103,5 +104,14 @@ using Progress = std::function<void(const std::string&, int, int)>;
                                                     const icp::PointCloud& target,
                                                     const ArticulateConfig& config = {},
                                                     const Progress& progress = {});
+
+/// @brief The non-rigid refinement from the parts (`--refine nonrigid`): the deformation graph of
+/// `vscan deform` on `source` (its vertices in the order of the registration's source points),
+/// every node started at the motion of its vertex's part, registered to `target`. Throws as
+/// NonRigidRegistration does, and std::invalid_argument when the vertex count differs.
+[[nodiscard]] deform::NonRigidResult refine_nonrigid(const TriMesh& source,
+                                                     const ArticulateResult& result,
+                                                     const deform::Target& target,
+                                                     const deform::NonRigidConfig& config);
 
 }  // namespace vscan::articulate
