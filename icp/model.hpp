@@ -42,6 +42,15 @@ class BlockLayout {
     std::vector<int> offsets_;
 };
 
+/// @brief A point attached to a model's surface: the element it lies on (a bone of a kinematic
+/// chain, a face of a mesh: the model says) and its coordinates in that element's own frame, so
+/// that the model can place it, and differentiate it, at any parameters. What the analytic
+/// closest-point query of a model with a surface returns (Model::closest_on_surface).
+struct SurfacePoint {
+    int element = -1;  ///< -1: none
+    Eigen::Vector3d local = Eigen::Vector3d::Zero();
+};
+
 /// @brief The Jacobian of one 3D model point: the blocks it depends on (ascending, no repeats)
 /// and d point / d dx over their columns, in the same order (3 x sum of their sizes). Reused
 /// from point to point by the caller, so it allocates only when a larger point comes.
@@ -74,6 +83,31 @@ class Model {
     /// @brief The parameters, flattened, so that a rejected step can be undone by set_state.
     [[nodiscard]] virtual std::vector<double> state() const = 0;
     virtual void set_state(const std::vector<double>& state) = 0;
+
+    /// @brief Whether the model has an analytic surface with closest points (primitives along the
+    /// bones of a hand, say): data-to-model terms then match to the surface itself, not to the
+    /// nearest model point, so correspondences cost no search.
+    [[nodiscard]] virtual bool has_surface() const { return false; }
+    /// @brief The closest point of the surface to `query` at the current parameters: where it is
+    /// attached, its position and its outward unit normal; false when there is none. The blocks
+    /// that a surface point depends on must be among those some model point depends on (the
+    /// sparsity pattern is declared from the model points). Thread-safe.
+    virtual bool closest_on_surface(const Eigen::Vector3d& query, SurfacePoint& at,
+                                    Eigen::Vector3d& point, Eigen::Vector3d& normal) const {
+        (void)query, (void)at, (void)point, (void)normal;
+        return false;
+    }
+    /// @brief Where an attached point is at the current parameters. Thread-safe.
+    [[nodiscard]] virtual Eigen::Vector3d surface_point(const SurfacePoint& at) const {
+        (void)at;
+        return Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+    }
+    /// @brief d surface_point(at) / d dx at dx = 0. Thread-safe.
+    virtual void surface_jacobian(const SurfacePoint& at, PointJacobian& J) const {
+        (void)at;
+        J.blocks.clear();
+        J.J.resize(3, 0);
+    }
 
     /// @brief Box bounds lo <= x <= hi on parameters that live in a vector space (joint angles,
     /// blendshape weights): value(), lower() and upper() have dim() entries, +-inf where a

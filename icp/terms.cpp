@@ -107,6 +107,11 @@ void linearise_matches(const DataTermConfig& c, double weight,
         const MatchState& s = matches[k];
         if (s.weight <= 0) return;
         thread_local PointJacobian J;
+        if (s.surface.element >= 0) {
+            model.surface_jacobian(s.surface, J);
+            add_match(c, weight, s, model.surface_point(s.surface), J, eq);
+            return;
+        }
         model.jacobian(size_t(s.model_index), J);
         add_match(c, weight, s, model.point(size_t(s.model_index)), J, eq);
     });
@@ -117,7 +122,10 @@ double matches_cost(const DataTermConfig& c, double weight, const std::vector<Ma
                     const Model& model) {
     return weight * deterministic_sum(matches.size(), [&](size_t k) {
                const MatchState& s = matches[k];
-               return s.weight > 0 ? match_cost(c, s, model.point(size_t(s.model_index))) : 0.0;
+               if (!(s.weight > 0)) return 0.0;
+               return match_cost(c, s,
+                                 s.surface.element >= 0 ? model.surface_point(s.surface)
+                                                        : model.point(size_t(s.model_index)));
            });
 }
 
@@ -192,6 +200,10 @@ void TargetToModelTerm::declare(const Model& model, SparsityPattern& pattern) co
 }
 
 void TargetToModelTerm::update(const Model& model) {
+    if (model.has_surface()) {
+        update_surface(model);
+        return;
+    }
     // The search follows the model: a k-d tree over its current points and normals.
     PointCloud current;
     current.points.resize(model.size());
@@ -223,6 +235,31 @@ void TargetToModelTerm::update(const Model& model) {
                 !normals_compatible(config_, s.n, data_.normals[k].cast<double>()))
                 continue;
             s.residual = kernel_residual(config_, model.point(size_t(match.index)), s.q, s.n);
+        }
+    });
+    inliers_ = assign_weights(config_, matches_, rmse_);
+}
+
+void TargetToModelTerm::update_surface(const Model& model) {
+    // The model answers closest points on its own surface: no search to build.
+    const double gate = config_.max_distance;
+    matches_.resize(data_.size());
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, data_.size(), 128), [&](const auto& r) {
+        for (size_t k = r.begin(); k != r.end(); ++k) {
+            MatchState& s = matches_[k];
+            s.residual = -1;
+            s.model_index = -1;
+            s.q = data_.points[k].cast<double>();
+            Eigen::Vector3d m, n;
+            if (!model.closest_on_surface(s.q, s.surface, m, n) || !((m - s.q).norm() <= gate)) {
+                s.surface.element = -1;
+                continue;
+            }
+            s.n = n;
+            if (data_.has_normals() &&
+                !normals_compatible(config_, s.n, data_.normals[k].cast<double>()))
+                continue;
+            s.residual = kernel_residual(config_, m, s.q, s.n);
         }
     });
     inliers_ = assign_weights(config_, matches_, rmse_);

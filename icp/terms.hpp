@@ -42,6 +42,7 @@ struct MatchState {
     float weight = 0;
     float residual = -1;
     int model_index = -1;  ///< the model point the match's rows are on
+    SurfacePoint surface;  ///< or the surface point (Model::has_surface), when its element >= 0
 };
 
 /// @brief Model points to a fixed target (the source-to-target ICP term).
@@ -69,9 +70,11 @@ class PointToTargetTerm final : public Term {
     [[nodiscard]] size_t model_point(size_t k) const { return points_.empty() ? k : points_[k]; }
 };
 
-/// @brief Fixed data points to the closest point of the moving model: every update refits a
-/// k-d tree over the model's current points (its vertices) and matches each data point to the
-/// nearest. Rows are those of the matched model point, so the Jacobian is the model's.
+/// @brief Fixed data points to the closest point of the moving model. A model with an analytic
+/// surface (Model::has_surface) answers the closest point itself; otherwise every update refits
+/// a k-d tree over the model's current points (its vertices) and matches each data point to the
+/// nearest. Rows are those of the matched model or surface point, so the Jacobian is the
+/// model's.
 class TargetToModelTerm final : public Term {
   public:
     TargetToModelTerm(PointCloud data, const DataTermConfig& config, double weight = 1.0);
@@ -82,8 +85,10 @@ class TargetToModelTerm final : public Term {
     [[nodiscard]] double cost(const Model& model, const Eigen::VectorXd& step) const override;
     [[nodiscard]] TermReport report(const Model& model) const override;
     [[nodiscard]] DataTermConfig& config() { return config_; }
+    [[nodiscard]] const std::vector<MatchState>& matches() const { return matches_; }
 
   private:
+    void update_surface(const Model& model);
     PointCloud data_;
     DataTermConfig config_;
     std::vector<MatchState> matches_;  // per data point

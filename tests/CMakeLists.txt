@@ -33,3 +33,7 @@ endforeach()
 # calcOpticalFlowPyrLK on real frames.
 find_package(OpenCV REQUIRED COMPONENTS core video)
 target_link_libraries(test_icp_flow PRIVATE ${OpenCV_LIBS})
+
+# The skinned glTF test reads the writer's output back with tinygltf, which vscan_io links
+# privately.
+target_link_libraries(test_io_gltf_skin PRIVATE TinyGLTF::TinyGLTF)

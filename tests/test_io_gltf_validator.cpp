@@ -12,6 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "io/gltf_skin.hpp"
 #include "io/mesh_io.hpp"
 
 namespace fs = std::filesystem;
@@ -69,6 +70,79 @@ TriMesh colored_grid(int n) {
             mesh.add_face(v[size_t(a)], v[size_t(a + n + 1)], v[size_t(a + n)]);
         }
     return mesh;
+}
+
+/// A hand-like skeleton: a wrist and five fingers of three joints each, a box (8 vertices, 12
+/// triangles) around every bone; coloured when `colored`.
+SkinnedMesh skinned_hand(bool colored) {
+    SkinnedMesh mesh;
+    const auto add_joint = [&](const std::string& name, int parent, const Eigen::Vector3d& t,
+                               const Eigen::Quaterniond& q) {
+        SkinJoint joint;
+        joint.name = name;
+        joint.parent = parent;
+        joint.rest_translation = t;
+        joint.rest_rotation = q;
+        mesh.joints.push_back(joint);
+        return int(mesh.joints.size()) - 1;
+    };
+    std::vector<Eigen::Isometry3d> global;
+    add_joint("wrist", -1, Eigen::Vector3d(0.1, 0.2, 0.5), Eigen::Quaterniond::Identity());
+    for (int f = 0; f < 5; ++f) {
+        int parent = 0;
+        for (int s = 0; s < 3; ++s) {
+            const Eigen::Vector3d t =
+                s == 0 ? Eigen::Vector3d(0.02 * (f - 2), 0.08, 0) : Eigen::Vector3d(0, 0.03, 0);
+            const Eigen::Quaterniond q(Eigen::AngleAxisd(0.1 * (f - 2), Eigen::Vector3d::UnitZ()));
+            parent = add_joint("finger" + std::to_string(f) + "_" + std::to_string(s), parent, t,
+                               s == 0 ? q : Eigen::Quaterniond::Identity());
+        }
+    }
+    for (size_t j = 0; j < mesh.joints.size(); ++j) {
+        const SkinJoint& joint = mesh.joints[j];
+        Eigen::Isometry3d local = Eigen::Isometry3d::Identity();
+        local.translate(joint.rest_translation);
+        local.rotate(joint.rest_rotation);
+        global.push_back(j == 0 ? local : global[size_t(joint.parent)] * local);
+        // A box from the joint along its local +y, in the model frame.
+        const auto base = uint32_t(mesh.positions.size());
+        const double length = j == 0 ? 0.08 : 0.03, half = j == 0 ? 0.05 : 0.008;
+        for (int i = 0; i < 8; ++i) {
+            const Eigen::Vector3d corner((i & 1) ? half : -half, (i & 2) ? length : 0.0,
+                                         (i & 4) ? half : -half);
+            mesh.positions.push_back((global[j] * corner).cast<float>());
+            mesh.normals.push_back(
+                (global[j].linear() * (corner - Eigen::Vector3d(0, length / 2, 0))).cast<float>());
+            if (colored) mesh.colors.emplace_back(uint8_t(15 * j), uint8_t(30 * i), 180);
+            mesh.joint.push_back(int(j));
+        }
+        const uint32_t quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                                      {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+        for (const auto& q : quads) {
+            mesh.triangles.push_back({base + q[0], base + q[1], base + q[2]});
+            mesh.triangles.push_back({base + q[0], base + q[2], base + q[3]});
+        }
+    }
+    return mesh;
+}
+
+/// `frames` poses curling the fingers and moving the wrist, at 30 Hz from t0.
+SkinAnimation curl(const SkinnedMesh& mesh, int frames, double t0) {
+    SkinAnimation animation;
+    for (int k = 0; k < frames; ++k) {
+        animation.times.push_back(t0 + k / 30.0);
+        std::vector<Eigen::Quaterniond> rotations;
+        for (size_t j = 0; j < mesh.joints.size(); ++j) {
+            Eigen::Quaterniond q =
+                mesh.joints[j].rest_rotation *
+                Eigen::Quaterniond(Eigen::AngleAxisd(0.15 * k, Eigen::Vector3d::UnitX()));
+            if ((j + size_t(k)) % 3 == 0) q.coeffs() *= -2.0;  // same rotation, not unit
+            rotations.push_back(q);
+        }
+        animation.rotations.push_back(rotations);
+        animation.root_translations.emplace_back(0.1 + 0.01 * k, 0.2, 0.5 - 0.005 * k);
+    }
+    return animation;
 }
 
 }  // namespace
@@ -131,4 +205,42 @@ TEST(GltfValidator, MorphTargetAnimationHasNoErrorsOrWarnings) {
     EXPECT_THROW(write_glb_animation(dir.file("bad.glb"), mesh, frames, {0.0, 0.1, 0.1, 0.3}),
                  std::invalid_argument);
     EXPECT_FALSE(fs::exists(dir.file("bad.glb")));
+}
+
+TEST(GltfValidator, SkinnedAnimationHasNoErrorsOrWarnings) {
+    if (!have_validator())
+        GTEST_SKIP() << "node or " << kModules / "gltf-validator"
+                     << " missing";
+    TempDir dir("gltf_validator_skin");
+    const SkinnedMesh hand = skinned_hand(true);
+    write_glb_skinned(dir.file("hand.glb"), hand, curl(hand, 12, 3.5));
+    expect_clean(dir.file("hand.glb"));
+    const nlohmann::json report = validate(dir.file("hand.glb"));
+    EXPECT_EQ(report["info"]["animationCount"], 1) << report.dump(2);
+    EXPECT_EQ(report["info"]["hasSkins"], true) << report.dump(2);
+    EXPECT_EQ(report["issues"]["numInfos"], 0) << report["issues"].dump(2);
+    EXPECT_EQ(report["issues"]["numHints"], 0) << report["issues"].dump(2);
+
+    // Still (no animation), without colours; and a single frame.
+    const SkinnedMesh plain = skinned_hand(false);
+    write_glb_skinned(dir.file("still.glb"), plain);
+    expect_clean(dir.file("still.glb"));
+    write_glb_skinned(dir.file("one.glb"), plain, curl(plain, 1, 0.0));
+    expect_clean(dir.file("one.glb"));
+    // Points only.
+    SkinnedMesh points = plain;
+    points.triangles.clear();
+    write_glb_skinned(dir.file("points.glb"), points, curl(points, 3, 0.0));
+    expect_clean(dir.file("points.glb"));
+    // Over 256 joints: JOINTS_0 as unsigned shorts.
+    SkinnedMesh many = plain;
+    for (int j = 0; j < 250; ++j) {
+        SkinJoint joint;
+        joint.parent = int(many.joints.size()) - 1;
+        joint.rest_translation = Eigen::Vector3d(0, 0.001, 0);
+        many.joints.push_back(joint);
+    }
+    for (size_t i = 0; i < many.joint.size(); i += 2) many.joint[i] = int(many.joints.size()) - 1;
+    write_glb_skinned(dir.file("many.glb"), many, curl(many, 4, 0.0));
+    expect_clean(dir.file("many.glb"));
 }

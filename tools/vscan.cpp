@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
         vscan::cli::add_flow_command(app),   vscan::cli::add_align_command(app),
         vscan::cli::add_deform_command(app), vscan::cli::add_deform_bench_command(app),
         vscan::cli::add_articulate_command(app), vscan::cli::add_articulate_bench_command(app),
+        vscan::cli::add_hand_bench_command(app),
     };
     CLI11_PARSE(app, argc, argv);
     try {

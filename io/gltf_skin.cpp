@@ -1,0 +1,321 @@
+#include "io/gltf_skin.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+#include <tiny_gltf.h>
+
+#include "io/file_util.hpp"
+
+namespace vscan {
+
+namespace {
+
+[[noreturn]] void fail(const std::string& path, const std::string& what) {
+    throw std::invalid_argument("cannot write '" + path + "': " + what);
+}
+
+bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
+
+/// The unit quaternion of `q`; throws when it is zero or not finite.
+Eigen::Quaterniond unit(const Eigen::Quaterniond& q, const std::string& path,
+                        const std::string& what) {
+    const double norm = q.norm();
+    if (!std::isfinite(norm) || norm < 1e-12) fail(path, what + " is zero or not finite");
+    return Eigen::Quaterniond(q.coeffs() / norm);
+}
+
+/// One buffer, its views (each 4-byte aligned) and accessors, as in io/mesh_io.cpp.
+struct Builder {
+    tinygltf::Model model;
+    std::vector<unsigned char> buffer;
+
+    /// target 0: none (animation and inverse-bind-matrix data must not have one).
+    int view(const void* data, size_t bytes, int target, size_t stride = 0) {
+        tinygltf::BufferView view;
+        view.buffer = 0;
+        view.byteOffset = buffer.size();
+        view.byteLength = bytes;
+        view.byteStride = stride;
+        view.target = target;
+        const auto* p = static_cast<const unsigned char*>(data);
+        buffer.insert(buffer.end(), p, p + bytes);
+        buffer.resize((buffer.size() + 3) / 4 * 4, 0);
+        model.bufferViews.push_back(view);
+        return int(model.bufferViews.size()) - 1;
+    }
+
+    int accessor(int view, int component, int type, size_t count, bool normalized = false) {
+        tinygltf::Accessor accessor;
+        accessor.bufferView = view;
+        accessor.byteOffset = 0;
+        accessor.componentType = component;
+        accessor.type = type;
+        accessor.count = count;
+        accessor.normalized = normalized;
+        model.accessors.push_back(accessor);
+        return int(model.accessors.size()) - 1;
+    }
+
+    /// A tightly packed float accessor of `data` (count elements of `type`).
+    int floats(const std::vector<float>& data, int type, size_t count, int target = 0) {
+        return accessor(view(data.data(), 4 * data.size(), target), TINYGLTF_COMPONENT_TYPE_FLOAT,
+                        type, count);
+    }
+};
+
+/// Checks everything before anything is built, so that a bad input leaves no file behind.
+void check(const std::string& path, const SkinnedMesh& mesh, const SkinAnimation& animation) {
+    const size_t n = mesh.positions.size(), J = mesh.joints.size();
+    if (J == 0) fail(path, "the skin has no joints");
+    if (J > 65536) fail(path, std::to_string(J) + " joints (at most 65536)");
+    for (size_t j = 0; j < J; ++j) {
+        const SkinJoint& joint = mesh.joints[j];
+        if (j == 0 && joint.parent != -1)
+            fail(path, "joint 0 ('" + joint.name + "') must be the root (parent -1)");
+        if (j > 0 && (joint.parent < 0 || size_t(joint.parent) >= j))
+            fail(path, "joint " + std::to_string(j) + " ('" + joint.name + "') has parent " +
+                           std::to_string(joint.parent) + " (must be an earlier joint)");
+        if (!finite(joint.rest_translation))
+            fail(path, "joint " + std::to_string(j) + " has a non-finite rest translation");
+        unit(joint.rest_rotation, path, "the rest rotation of joint " + std::to_string(j));
+    }
+    if (n == 0) fail(path, "the mesh has no vertices");
+    if (n >= std::numeric_limits<uint32_t>::max()) fail(path, "too many vertices");
+    if (mesh.normals.size() != n)
+        fail(path, std::to_string(n) + " vertices but " + std::to_string(mesh.normals.size()) +
+                       " normals");
+    if (!mesh.colors.empty() && mesh.colors.size() != n)
+        fail(path, std::to_string(n) + " vertices but " + std::to_string(mesh.colors.size()) +
+                       " colours");
+    if (mesh.joint.size() != n)
+        fail(path, std::to_string(n) + " vertices but " + std::to_string(mesh.joint.size()) +
+                       " vertex joints");
+    for (size_t i = 0; i < n; ++i) {
+        if (!mesh.positions[i].allFinite())
+            fail(path, "vertex " + std::to_string(i) + " has a non-finite position");
+        if (mesh.joint[i] < 0 || size_t(mesh.joint[i]) >= J)
+            fail(path, "vertex " + std::to_string(i) + " has joint " +
+                           std::to_string(mesh.joint[i]) + " (the skin has " + std::to_string(J) +
+                           ")");
+    }
+    for (size_t t = 0; t < mesh.triangles.size(); ++t)
+        for (uint32_t v : mesh.triangles[t])
+            if (v >= n)
+                fail(path, "triangle " + std::to_string(t) + " has vertex " + std::to_string(v) +
+                               " (the mesh has " + std::to_string(n) + ")");
+
+    const size_t K = animation.times.size();
+    if (animation.rotations.size() != K || animation.root_translations.size() != K)
+        fail(path, std::to_string(K) + " animation times but " +
+                       std::to_string(animation.rotations.size()) + " rotation frames and " +
+                       std::to_string(animation.root_translations.size()) + " root translations");
+    for (size_t k = 0; k < K; ++k) {
+        if (!std::isfinite(animation.times[k]))
+            fail(path, "animation time " + std::to_string(k) + " is not finite");
+        // Written as float relative to the first: they must still increase once rounded.
+        if (k > 0 && !(float(animation.times[k] - animation.times[0]) >
+                       float(animation.times[k - 1] - animation.times[0])))
+            fail(path, "animation times must increase (time " + std::to_string(k) + ")");
+        if (animation.rotations[k].size() != J)
+            fail(path, "animation frame " + std::to_string(k) + " has " +
+                           std::to_string(animation.rotations[k].size()) + " rotations, the skin " +
+                           std::to_string(J) + " joints");
+        for (size_t j = 0; j < J; ++j)
+            unit(animation.rotations[k][j], path,
+                 "the rotation of joint " + std::to_string(j) + " in frame " + std::to_string(k));
+        if (!finite(animation.root_translations[k]))
+            fail(path, "the root translation of frame " + std::to_string(k) + " is not finite");
+    }
+}
+
+/// Vertex attributes, indices and the primitive of the single mesh.
+tinygltf::Primitive add_primitive(Builder& b, const SkinnedMesh& mesh) {
+    const size_t n = mesh.positions.size();
+    tinygltf::Primitive primitive;
+
+    std::vector<float> positions(3 * n), normals(3 * n);
+    std::vector<double> lo(3, std::numeric_limits<double>::infinity()), hi(3, -lo[0]);
+    for (size_t i = 0; i < n; ++i) {
+        for (int c = 0; c < 3; ++c) {
+            const float p = mesh.positions[i][c];
+            positions[3 * i + size_t(c)] = p;
+            lo[size_t(c)] = std::min(lo[size_t(c)], double(p));
+            hi[size_t(c)] = std::max(hi[size_t(c)], double(p));
+        }
+        // The validator rejects non-unit NORMAL; degenerate ones become +z (as write_glb).
+        Eigen::Vector3d normal = mesh.normals[i].cast<double>();
+        const double len = normal.norm();
+        normal = std::isfinite(len) && len >= 1e-12 ? Eigen::Vector3d(normal / len)
+                                                    : Eigen::Vector3d::UnitZ();
+        for (int c = 0; c < 3; ++c) normals[3 * i + size_t(c)] = float(normal[c]);
+    }
+    const int position = b.floats(positions, TINYGLTF_TYPE_VEC3, n, TINYGLTF_TARGET_ARRAY_BUFFER);
+    b.model.accessors[size_t(position)].minValues = lo;
+    b.model.accessors[size_t(position)].maxValues = hi;
+    primitive.attributes["POSITION"] = position;
+    primitive.attributes["NORMAL"] =
+        b.floats(normals, TINYGLTF_TYPE_VEC3, n, TINYGLTF_TARGET_ARRAY_BUFFER);
+
+    if (!mesh.colors.empty()) {
+        // Vertex attribute elements start on 4-byte boundaries: RGB padded to a stride of 4.
+        std::vector<uint8_t> rgbx(4 * n, 0);
+        for (size_t i = 0; i < n; ++i) std::memcpy(&rgbx[4 * i], mesh.colors[i].data(), 3);
+        primitive.attributes["COLOR_0"] =
+            b.accessor(b.view(rgbx.data(), rgbx.size(), TINYGLTF_TARGET_ARRAY_BUFFER, 4),
+                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC3, n, true);
+    }
+
+    // One joint per vertex with weight 1; the unused slots are joint 0 with weight 0 (the
+    // validator warns on a non-zero joint with zero weight).
+    if (mesh.joints.size() <= 256) {
+        std::vector<uint8_t> joints(4 * n, 0);
+        for (size_t i = 0; i < n; ++i) joints[4 * i] = uint8_t(mesh.joint[i]);
+        primitive.attributes["JOINTS_0"] =
+            b.accessor(b.view(joints.data(), joints.size(), TINYGLTF_TARGET_ARRAY_BUFFER),
+                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC4, n);
+    } else {
+        std::vector<uint16_t> joints(4 * n, 0);
+        for (size_t i = 0; i < n; ++i) joints[4 * i] = uint16_t(mesh.joint[i]);
+        primitive.attributes["JOINTS_0"] =
+            b.accessor(b.view(joints.data(), 2 * joints.size(), TINYGLTF_TARGET_ARRAY_BUFFER),
+                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT, TINYGLTF_TYPE_VEC4, n);
+    }
+    std::vector<float> weights(4 * n, 0.0f);
+    for (size_t i = 0; i < n; ++i) weights[4 * i] = 1.0f;
+    primitive.attributes["WEIGHTS_0"] =
+        b.floats(weights, TINYGLTF_TYPE_VEC4, n, TINYGLTF_TARGET_ARRAY_BUFFER);
+
+    if (!mesh.triangles.empty()) {
+        static_assert(sizeof(mesh.triangles[0]) == 12);
+        primitive.indices = b.accessor(b.view(mesh.triangles.data(), 12 * mesh.triangles.size(),
+                                              TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
+                                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR,
+                                       3 * mesh.triangles.size());
+        primitive.mode = TINYGLTF_MODE_TRIANGLES;
+    } else {
+        primitive.mode = TINYGLTF_MODE_POINTS;
+    }
+    return primitive;
+}
+
+/// The joint nodes (0..J-1, rest pose) and the skin with its inverse bind matrices.
+void add_skin(Builder& b, const std::vector<SkinJoint>& joints) {
+    const size_t J = joints.size();
+    std::vector<Eigen::Isometry3d> global(J);
+    std::vector<float> ibm(16 * J);
+    for (size_t j = 0; j < J; ++j) {
+        const SkinJoint& joint = joints[j];
+        const Eigen::Quaterniond q = joint.rest_rotation.normalized();
+        tinygltf::Node node;
+        node.name = joint.name;
+        node.translation = {joint.rest_translation.x(), joint.rest_translation.y(),
+                            joint.rest_translation.z()};
+        node.rotation = {q.x(), q.y(), q.z(), q.w()};
+        b.model.nodes.push_back(node);
+        if (j > 0) b.model.nodes[size_t(joint.parent)].children.push_back(int(j));
+
+        Eigen::Isometry3d local = Eigen::Isometry3d::Identity();
+        local.translate(joint.rest_translation);
+        local.rotate(q);
+        global[j] = j == 0 ? local : global[size_t(joint.parent)] * local;
+        // Column-major, as Eigen stores it; the last row exactly (0, 0, 0, 1).
+        Eigen::Matrix4f inverse = global[j].inverse(Eigen::Isometry).matrix().cast<float>();
+        inverse.row(3) << 0.0f, 0.0f, 0.0f, 1.0f;
+        std::memcpy(&ibm[16 * j], inverse.data(), 16 * sizeof(float));
+    }
+    tinygltf::Skin skin;
+    skin.name = "skin";
+    for (size_t j = 0; j < J; ++j) skin.joints.push_back(int(j));
+    skin.skeleton = 0;
+    skin.inverseBindMatrices = b.floats(ibm, TINYGLTF_TYPE_MAT4, J);  // no target, no stride
+    b.model.skins.push_back(skin);
+}
+
+void add_animation(Builder& b, const SkinAnimation& animation, size_t J) {
+    const size_t K = animation.times.size();
+    std::vector<float> times(K);
+    for (size_t k = 0; k < K; ++k) times[k] = float(animation.times[k] - animation.times[0]);
+    const int input = b.floats(times, TINYGLTF_TYPE_SCALAR, K);
+    b.model.accessors[size_t(input)].minValues = {double(times.front())};
+    b.model.accessors[size_t(input)].maxValues = {double(times.back())};
+
+    tinygltf::Animation gltf;
+    gltf.name = "tracking";
+    auto add_channel = [&](const std::vector<float>& values, int type, int node, const char* what) {
+        tinygltf::AnimationSampler sampler;
+        sampler.input = input;
+        sampler.output = b.floats(values, type, K);
+        sampler.interpolation = "LINEAR";
+        gltf.samplers.push_back(sampler);
+        tinygltf::AnimationChannel channel;
+        channel.sampler = int(gltf.samplers.size()) - 1;
+        channel.target_node = node;
+        channel.target_path = what;
+        gltf.channels.push_back(channel);
+    };
+    for (size_t j = 0; j < J; ++j) {
+        std::vector<float> rotations(4 * K);
+        Eigen::Quaterniond previous = Eigen::Quaterniond::Identity();
+        for (size_t k = 0; k < K; ++k) {
+            Eigen::Quaterniond q = animation.rotations[k][j].normalized();
+            // q and -q are the same rotation: keep consecutive keys in one hemisphere so that
+            // the interpolation between them takes the short way in every viewer.
+            if (k > 0 && q.coeffs().dot(previous.coeffs()) < 0) q.coeffs() *= -1.0;
+            previous = q;
+            for (int c = 0; c < 4; ++c) rotations[4 * k + size_t(c)] = float(q.coeffs()[c]);
+        }
+        add_channel(rotations, TINYGLTF_TYPE_VEC4, int(j), "rotation");
+    }
+    std::vector<float> translations(3 * K);
+    for (size_t k = 0; k < K; ++k)
+        for (int c = 0; c < 3; ++c)
+            translations[3 * k + size_t(c)] = float(animation.root_translations[k][c]);
+    add_channel(translations, TINYGLTF_TYPE_VEC3, 0, "translation");
+    b.model.animations.push_back(gltf);
+}
+
+}  // namespace
+
+void write_glb_skinned(const std::string& path, const SkinnedMesh& mesh,
+                       const SkinAnimation& animation) {
+    check(path, mesh, animation);
+    const size_t J = mesh.joints.size();
+    Builder b;
+    b.model.asset.version = "2.0";
+    b.model.asset.generator = "vscan";
+
+    tinygltf::Mesh gltf_mesh;
+    gltf_mesh.primitives.push_back(add_primitive(b, mesh));
+    b.model.meshes.push_back(gltf_mesh);
+    add_skin(b, mesh.joints);
+    if (!animation.times.empty()) add_animation(b, animation, J);
+
+    // The skinned mesh node sits at the scene root without a transform of its own (glTF ignores
+    // it); the joint hierarchy is a second root of the scene.
+    tinygltf::Node node;
+    node.name = "mesh";
+    node.mesh = 0;
+    node.skin = 0;
+    b.model.nodes.push_back(node);
+    tinygltf::Scene scene;
+    scene.nodes = {int(J), 0};
+    b.model.scenes.push_back(scene);
+    b.model.defaultScene = 0;
+
+    tinygltf::Buffer buffer;
+    buffer.data = std::move(b.buffer);
+    b.model.buffers.push_back(std::move(buffer));
+
+    std::ostringstream stream;
+    tinygltf::TinyGLTF writer;
+    if (!writer.WriteGltfSceneToStream(&b.model, stream, false, true))
+        throw std::runtime_error("cannot encode glTF for '" + path + "'");
+    write_file_atomically(path, stream.str());
+}
+
+}  // namespace vscan

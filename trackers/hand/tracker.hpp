@@ -1,0 +1,123 @@
+#pragma once
+/// @brief Per-frame hand tracking from depth (htrack's articulated ICP, Tagliasacchi et al.
+/// 2015, on the core's solver):
+///
+///   1. the hand's pixels: a given mask, or the nearest blob in a depth band (segment_hand);
+///   2. data points: those pixels back-projected, thinned to at most `max_points`;
+///   3. rigid-only iterations (finger angles held), then all 26 parameters, warm-started from
+///      the previous frame, minimising
+///        E = E_data (data -> model surface, point-to-plane + point-to-point, robust kernel)
+///          + E_2D (model samples outside the mask pulled in along its distance transform)
+///          + E_pose (Gaussian pose-space prior) + E_temporal (|theta - theta_prev|^2)
+///          + E_collision (finger-finger) + damping, joint limits as the core's box bounds;
+///   4. failure detection: E3D or E2D over a threshold (or a frame after a lost one) starts
+///      re-initialisation from canonical poses aligned to the points' principal axes (several
+///      wrist rotations), keeping the best fit.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "icp/solver.hpp"
+#include "io/camera.hpp"
+#include "io/image.hpp"
+#include "trackers/hand/hand_model.hpp"
+#include "trackers/hand/hand_terms.hpp"
+
+namespace vscan::hand {
+
+struct SegmentConfig {
+    double band = 0.20;      ///< metres behind the nearest point that still count as hand
+    double min_depth = 0.1;  ///< metres; nearer returns are ignored
+    double max_depth = 1.5;
+    int min_pixels = 60;  ///< a smaller blob (or mask) means "no hand"
+};
+
+/// The hand's pixels: `mask` (non-zero = hand, same size as the depth) restricted to valid
+/// depth when given; else the nearest blob: the pixels within `band` of the nearest valid depth
+/// (its 1st percentile, so a few flying pixels do not decide), 8-connected, the component
+/// holding the nearest of them. Returns 255 / 0 per pixel; empty when no hand is found.
+[[nodiscard]] Image<uint8_t> segment_hand(const DepthImage& depth, const Image<uint8_t>* mask,
+                                          const SegmentConfig& config = {});
+
+struct HandTrackerConfig {
+    SegmentConfig segment;
+    int max_points = 800;          ///< data points per frame after thinning
+    int rigid_iterations = 6;      ///< finger angles held
+    int full_iterations = 14;      ///< all parameters
+    double max_distance = 0.04;    ///< metres: data points farther from the model are ignored
+    double kernel_scale = 0.012;   ///< Huber scale on the point-to-plane residual (metres)
+    double point_weight = 0.2;     ///< point-to-point share beside point-to-plane
+    double silhouette_weight = 1;  ///< relative to the data term (see tracker.cpp)
+    double pose_prior_weight = 1;
+    double temporal_weight = 1;
+    double collision_weight = 1;
+    double damping = 1;
+    /// Failure detection: a fit with E3D (mm) or E2D (pixels) above these is re-initialised.
+    double fail_e3d_mm = 5.0;
+    double fail_e2d_px = 4.0;
+    int reinit_rolls = 3;           ///< wrist rotations tried per principal-axis hypothesis
+    double sample_spacing = 0.006;  ///< model surface samples for the silhouette term (metres)
+};
+
+/// What one frame gave.
+struct HandFrameResult {
+    HandPose pose;
+    bool hand_found = false;     ///< pixels were found (else the pose is the last one)
+    bool reinitialised = false;  ///< failure detection started a re-initialisation
+    double e3d_mm = 0;           ///< mean distance of the data points to the model surface
+    double e2d_px = 0;   ///< mean distance-transform value of the model's samples that project
+                         ///< outside the hand mask, over all samples (0: inside everywhere)
+    int iterations = 0;  ///< solver steps
+    size_t points = 0;   ///< data points used
+    double ms = 0;       ///< tracking time of the frame (wall clock)
+};
+
+class HandTracker {
+  public:
+    HandTracker(HandGeometry geometry, const HandTrackerConfig& config = {},
+                PosePrior prior = default_pose_prior());
+
+    /// Tracks one frame. `mask` (optional) is the sensor's hand mask; throws
+    /// std::invalid_argument when its size differs from the depth's.
+    HandFrameResult track(const DepthImage& depth, const Intrinsics& K,
+                          const Image<uint8_t>* mask = nullptr);
+    /// Fits one frame from `start` (no temporal term, no failure detection): what tracking and
+    /// re-initialisation run, exposed for tests and calibration.
+    HandFrameResult fit(const DepthImage& depth, const Intrinsics& K, const Image<uint8_t>* mask,
+                        const HandPose& start, bool use_temporal);
+
+    /// Sets the hand's scale (per-user calibration), keeping the current pose.
+    void set_scale(double s);
+    [[nodiscard]] double scale() const { return scale_; }
+    [[nodiscard]] const HandModel& model() const { return model_; }
+    [[nodiscard]] const HandTrackerConfig& config() const { return config_; }
+    [[nodiscard]] int reinitialisations() const { return reinitialisations_; }
+    /// Forgets the previous frame: the next one is initialised from canonical poses.
+    void reset() { have_previous_ = false; }
+
+  private:
+    HandGeometry base_geometry_;
+    HandTrackerConfig config_;
+    PosePrior prior_;
+    HandModel model_;
+    double scale_ = 1.0;
+    bool have_previous_ = false;
+    HandPose previous_;
+    int reinitialisations_ = 0;
+    icp::SolverWorkspace workspace_;
+
+    struct FrameData;
+    [[nodiscard]] FrameData prepare(const DepthImage& depth, const Intrinsics& K,
+                                    const Image<uint8_t>* mask) const;
+    HandFrameResult solve(const FrameData& data, const HandPose& start, bool use_temporal);
+    [[nodiscard]] std::vector<HandPose> canonical_poses(const FrameData& data) const;
+};
+
+/// Picks the scale (in [lo, hi]) that fits the given frames best (mean E3D after a fit from
+/// each frame's pose), by golden-section search; sets it on the tracker and returns it.
+double calibrate_scale(HandTracker& tracker, const std::vector<const DepthImage*>& depths,
+                       const std::vector<const Image<uint8_t>*>& masks,
+                       const std::vector<HandPose>& poses, const Intrinsics& K, double lo = 0.8,
+                       double hi = 1.25);
+
+}  // namespace vscan::hand
