@@ -1,3 +1,4 @@
 # One library per tracker, each on the registration core (icp/).
 add_subdirectory(deform)
 add_subdirectory(articulate)
+add_subdirectory(hand)
