@@ -256,10 +256,6 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
             throw std::runtime_error("sequence directory '" + directory_ +
                                      "' has neither associations.txt nor depth.txt");
         }
-        if (!fs::exists(rgb_list, ec)) {
-            throw std::runtime_error("sequence directory '" + directory_ +
-                                     "' has depth.txt but no rgb.txt");
-        }
         auto read_list = [&](const std::string& file, const char* what) {
             std::ifstream in = io_detail::open_for_reading(file, what);
             auto list = parse_file_list(in, file);
@@ -270,7 +266,9 @@ TumSequence::TumSequence(const std::string& directory, const SequenceOptions& op
             return list;
         };
         const auto depth = read_list(depth_list, "depth list");
-        const auto rgb = read_list(rgb_list, "colour list");
+        // No rgb.txt, or one without entries: a depth-only recording.
+        const auto rgb = fs::exists(rgb_list, ec) ? read_list(rgb_list, "colour list")
+                                                  : std::vector<StampedFile>{};
         if (rgb.empty()) {
             // A depth-only recording (the synthetic writer without colour): no association.
             for (const StampedFile& d : depth) {

@@ -51,8 +51,8 @@ struct StampedFile {
 
 /// A TUM-format sequence: uses associations.txt when present (`t_rgb rgb_file t_depth
 /// depth_file`; a file written as `depth rgb` is recognised by its paths), else associates
-/// rgb.txt and depth.txt as associate.py does (an rgb.txt without entries gives a depth-only
-/// sequence with empty colour). camera_name() is "custom" (options.intrinsics), the preset
+/// rgb.txt and depth.txt as associate.py does (no rgb.txt, or one without entries, gives a
+/// depth-only sequence with empty colour). camera_name() is "custom" (options.intrinsics), the preset
 /// name (options.camera), "<preset> (detected)" (directory name) or "tum-fr1 (default)".
 /// first_frame / max_frames select a range; Frame::index counts from the first selected frame.
 /// groundtruth.txt is loaded when present. Throws std::runtime_error naming the directory, file

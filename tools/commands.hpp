@@ -27,6 +27,8 @@ Command add_deform_command(CLI::App& app);
 Command add_deform_bench_command(CLI::App& app);
 Command add_articulate_command(CLI::App& app);
 Command add_articulate_bench_command(CLI::App& app);
+Command add_hand_command(CLI::App& app);
+Command add_synth_hand_command(CLI::App& app);
 Command add_hand_bench_command(CLI::App& app);
 
 }  // namespace vscan::cli

@@ -22,12 +22,13 @@ int main(int argc, char** argv) {
     app.require_subcommand(1);
     app.set_version_flag("--version", "vscan 0.1.0");
     std::vector<vscan::cli::Command> commands = {
-        vscan::cli::add_synth_command(app),  vscan::cli::add_scan_command(app),
-        vscan::cli::add_mesh_command(app),   vscan::cli::add_render_command(app),
-        vscan::cli::add_eval_command(app),   vscan::cli::add_bench_command(app),
-        vscan::cli::add_flow_command(app),   vscan::cli::add_align_command(app),
-        vscan::cli::add_deform_command(app), vscan::cli::add_deform_bench_command(app),
+        vscan::cli::add_synth_command(app),      vscan::cli::add_scan_command(app),
+        vscan::cli::add_mesh_command(app),       vscan::cli::add_render_command(app),
+        vscan::cli::add_eval_command(app),       vscan::cli::add_bench_command(app),
+        vscan::cli::add_flow_command(app),       vscan::cli::add_align_command(app),
+        vscan::cli::add_deform_command(app),     vscan::cli::add_deform_bench_command(app),
         vscan::cli::add_articulate_command(app), vscan::cli::add_articulate_bench_command(app),
+        vscan::cli::add_hand_command(app),       vscan::cli::add_synth_hand_command(app),
         vscan::cli::add_hand_bench_command(app),
     };
     CLI11_PARSE(app, argc, argv);
