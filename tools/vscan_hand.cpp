@@ -196,17 +196,16 @@ int run_hand(const HandArgs& a) {
                         auto& r = records[calib_index[k]].result;
                         const bool reinit = r.reinitialised;
                         const double ms = r.ms;
-                        r = tracker.fit(*d[k], K, mk[k], r.pose, false);
+                        r = tracker.fit(*d[k], K, mk[k], p[k], false);
                         r.reinitialised = reinit;
                         r.ms = ms;
                     }
                     const double ms = rec.result.ms;
                     const bool reinit = rec.result.reinitialised;
-                    rec.result =
-                        tracker.fit(depth, K, masks ? &mask : nullptr, rec.result.pose, false);
+                    rec.result = tracker.fit(depth, K, masks ? &mask : nullptr, p.back(), false);
                     rec.result.ms = ms;
                     rec.result.reinitialised = reinit;
-                    tracker.track(depth, K, masks ? &mask : nullptr);  // warm start from it
+                    tracker.set_previous(rec.result.pose);  // tracking goes on from this fit
                     calib_depth.clear();
                     calib_mask.clear();
                 }

@@ -30,8 +30,10 @@ struct HandBenchArgs {
     bool use_masks = true;
     double scale = 1.0;  // the rendered hand's scale (the tracker's model stays 1)
     bool calibrate = false;
-    std::string json;
+    std::string json, truth_model;
     int threads = 0;
+    int stride = 1;  // play every stride-th posture (faster motion)
+    hand::HandTrackerConfig tracker;
 };
 
 }  // namespace
@@ -62,6 +64,16 @@ Command add_hand_bench_command(CLI::App& app) {
     c->add_option("--scale", args->scale, "Scale of the rendered hand (the model starts at 1)")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
+    c->add_option("--truth-model", args->truth_model,
+                  "Render another hand (htrack calibration format) than the tracker's built-in one")
+        ->check(CLI::ExistingFile);
+    c->add_option("--stride", args->stride, "Play every N-th posture (faster motion)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--max-points", args->tracker.max_points, "Data points per frame")
+        ->capture_default_str();
+    c->add_option("--rigid-iterations", args->tracker.rigid_iterations)->capture_default_str();
+    c->add_option("--full-iterations", args->tracker.full_iterations)->capture_default_str();
     c->add_flag("--calibrate", args->calibrate,
                 "Calibrate the hand's scale on the first 10 frames");
     c->add_option("--json", args->json, "Write the figures as JSON");
@@ -70,20 +82,27 @@ Command add_hand_bench_command(CLI::App& app) {
         c, [args]() -> int {
             const auto& a = *args;
             using namespace vscan::hand;
-            const HandGeometry truth_geometry = default_hand().scaled(a.scale);
-            std::vector<Posture> postures;
+            const HandGeometry truth_geometry =
+                (a.truth_model.empty() ? default_hand() : read_htrack_calibration(a.truth_model))
+                    .scaled(a.scale);
+            std::vector<Posture> postures, all;
             const bool have_postures = std::filesystem::exists(a.postures);
-            if (have_postures) postures = read_postures(a.postures);
+            if (have_postures) {
+                all = read_postures(a.postures);
+                for (size_t i = 0; i < all.size(); i += size_t(a.stride))
+                    postures.push_back(all[i]);
+            }
             PosePrior prior = default_pose_prior();
             if (!a.prior.empty()) {
                 prior = learn_pose_prior(read_postures(a.prior));
             } else if (have_postures) {
                 // Learn from the postures outside the windows, so none is scored on its own data.
                 std::vector<Posture> train;
-                const size_t lo = size_t(a.first),
-                             hi = size_t(a.first) + size_t(a.frames) * size_t(a.windows);
-                for (size_t i = 0; i < postures.size(); ++i)
-                    if (i < lo || i >= hi) train.push_back(postures[i]);
+                const size_t st = size_t(a.stride);
+                const size_t lo = size_t(a.first) * st,
+                             hi = (size_t(a.first) + size_t(a.frames) * size_t(a.windows)) * st;
+                for (size_t i = 0; i < all.size(); ++i)
+                    if (i < lo || i >= hi) train.push_back(all[i]);
                 if (train.size() >= 2) prior = learn_pose_prior(train);
             }
             std::printf("hand-bench: %s, %d window(s) of %d frames, %s, %s, prior %s\n",
@@ -104,10 +123,11 @@ Command add_hand_bench_command(CLI::App& app) {
                 sc.first_posture = a.first + w * a.frames;
                 sc.noise.enabled = a.noise;
                 const auto poses = synth_hand_motion(truth_geometry, sc);
-                HandTracker tracker(default_hand(), {}, prior);
+                HandTracker tracker(default_hand(), a.tracker, prior);
                 double joint = 0, worst = 0, e3d = 0, e2d = 0, ms = 0;
                 int lost = 0;
                 std::vector<HandSynthFrame> first_frames;
+                std::vector<HandPose> first_poses;
                 for (int k = 0; k < a.frames; ++k) {
                     HandSynthFrame f = render_hand(truth_geometry, poses[size_t(k)], sc.K, sc.noise,
                                                    datasets::frame_seed(sc.seed, k));
@@ -115,16 +135,17 @@ Command add_hand_bench_command(CLI::App& app) {
                         tracker.track(f.depth, sc.K, a.use_masks ? &f.mask : nullptr);
                     if (a.calibrate && k < 10) {
                         first_frames.push_back(f);
+                        first_poses.push_back(r.pose);
                         if (k == 9) {
                             std::vector<const DepthImage*> d;
                             std::vector<const Image<uint8_t>*> m;
-                            std::vector<HandPose> p;
                             for (auto& ff : first_frames) {
                                 d.push_back(&ff.depth);
                                 m.push_back(a.use_masks ? &ff.mask : nullptr);
-                                p.push_back(r.pose);
                             }
-                            const double s = calibrate_scale(tracker, d, m, p, sc.K);
+                            const double s = calibrate_scale(tracker, d, m, first_poses, sc.K);
+                            tracker.set_previous(first_poses.back());
+                            r.pose = first_poses.back();
                             std::printf("  calibrated scale %.3f (truth %.3f)\n", s, a.scale);
                         }
                     }

@@ -240,8 +240,10 @@ void HandGeometry::validate() const {
         if (!(p.ra > 0) || (!p.plate && !(p.rb > 0)))
             throw std::invalid_argument("hand geometry: primitive radius must be positive");
         if (!p.plate && (p.b - p.a).norm() <= std::fabs(p.ra - p.rb))
-            throw std::invalid_argument(
-                "hand geometry: a pill's spheres must not contain each other");
+            throw std::invalid_argument("hand geometry: the pill on bone " +
+                                        bones[size_t(p.bone)].name +
+                                        " is shorter than its radii differ (one sphere holds "
+                                        "the other)");
     }
     if ((lower.array() > upper.array()).any())
         throw std::invalid_argument("hand geometry: a lower joint limit exceeds the upper one");
@@ -377,6 +379,12 @@ HandGeometry read_htrack_calibration(const std::string& path) {
             std::string extra;
             if (s >> extra) fail("unexpected `" + extra + "` after the 4x4 transform");
             if (!j.T.allFinite()) fail("transform is not finite");
+            // The 16 numbers are the matrix column after column (the translation comes last).
+            j.T.transposeInPlace();
+            if (j.T.row(3) != Eigen::RowVector4d(0, 0, 0, 1))
+                fail(
+                    "the transform's last row must be 0 0 0 1 (translation in the last four "
+                    "numbers)");
             if (joints.count(name)) fail("joint " + name + " defined twice");
             joints[name] = j;
             order.push_back(name);

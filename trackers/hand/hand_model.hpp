@@ -97,10 +97,11 @@ struct HandGeometry {
 /// The built-in hand, defined here: adult proportions (palm 95 mm long and 80 mm wide at the
 /// knuckles, middle finger 90 mm), with limits that cover fingerfist.mat's recorded range.
 [[nodiscard]] HandGeometry default_hand();
-/// Reads htrack's calibration format (default.calib: `name parent` and a row-major 4x4 local
-/// transform per joint, lengths in mm, `end_of_skeleton`, then per segment `index r_bottom
-/// r_top r2_bottom r2_top`); the `scale` joint is folded into the lengths and radii. Limits
-/// are the built-in ones. Throws std::runtime_error naming the file and line.
+/// Reads htrack's calibration format (default.calib: `name parent` and a 4x4 local transform per
+/// joint, its 16 numbers column after column (Eigen's order: the translation is numbers 13-15),
+/// lengths in mm, `end_of_skeleton`, then per segment `index r_bottom r_top r2_bottom r2_top`); the
+/// `scale` joint is folded into the lengths and radii. Limits are the built-in ones. Throws
+/// std::runtime_error naming the file and line.
 [[nodiscard]] HandGeometry read_htrack_calibration(const std::string& path);
 
 /// Where the joints are (kJointCount, joint_names() order) for a geometry and pose.

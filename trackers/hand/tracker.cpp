@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <Eigen/Eigenvalues>
@@ -245,6 +246,22 @@ HandFrameResult HandTracker::fit(const DepthImage& depth, const Intrinsics& K,
     return solve(data, start, use_temporal);
 }
 
+HandFrameResult HandTracker::fit_search(const DepthImage& depth, const Intrinsics& K,
+                                        const Image<uint8_t>* mask, const HandPose* start) {
+    const FrameData data = prepare(depth, K, mask);
+    HandFrameResult best;
+    if (data.points.size() < size_t(config_.segment.min_pixels / 4 + 1)) {
+        if (start) best.pose = *start;
+        return best;
+    }
+    if (start) best = solve(data, *start, false);
+    for (const HandPose& p : canonical_poses(data)) {
+        HandFrameResult c = solve(data, p, false);
+        if (!best.hand_found || fit_score(c) < fit_score(best)) best = c;
+    }
+    return best;
+}
+
 HandFrameResult HandTracker::track(const DepthImage& depth, const Intrinsics& K,
                                    const Image<uint8_t>* mask) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -280,29 +297,65 @@ HandFrameResult HandTracker::track(const DepthImage& depth, const Intrinsics& K,
 
 double calibrate_scale(HandTracker& tracker, const std::vector<const DepthImage*>& depths,
                        const std::vector<const Image<uint8_t>*>& masks,
-                       const std::vector<HandPose>& poses, const Intrinsics& K, double lo,
-                       double hi) {
+                       std::vector<HandPose>& poses, const Intrinsics& K, double lo, double hi) {
     if (depths.empty() || depths.size() != poses.size() || masks.size() != depths.size())
         throw std::invalid_argument("calibrate_scale: one depth, mask slot and pose per frame");
-    auto cost = [&](double s) {
+    // A coarse grid, each scale searched from canonical poses on the first frame and carried
+    // on frame to frame (a wrong start at a wrong scale must not hold the search), then
+    // golden-section refinement around the best from those fits.
+    std::vector<HandPose> fitted(poses.size());
+    auto cost = [&](double s, bool search, std::vector<HandPose>& out) {
         tracker.set_scale(s);
         double sum = 0;
-        for (size_t i = 0; i < depths.size(); ++i)
-            sum += tracker.fit(*depths[i], K, masks[i], poses[i], false).e3d_mm;
+        for (size_t i = 0; i < depths.size(); ++i) {
+            HandFrameResult r;
+            if (!search) {
+                r = tracker.fit(*depths[i], K, masks[i], out[i], false);
+            } else if (i == 0) {
+                r = tracker.fit_search(*depths[i], K, masks[i], &poses[i]);
+            } else {
+                // From its own pose, or on from the previous frame's fit (which the search of
+                // the first frame may have corrected).
+                r = tracker.fit(*depths[i], K, masks[i], poses[i], false);
+                const HandFrameResult c = tracker.fit(*depths[i], K, masks[i], out[i - 1], false);
+                if (fit_score(c) < fit_score(r)) r = c;
+            }
+            sum += fit_score(r);
+            out[i] = r.pose;
+        }
         return sum / double(depths.size());
     };
+    constexpr int kGrid = 5;
+    double best_s = lo, best_f = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < kGrid; ++k) {
+        const double s = lo + (hi - lo) * k / (kGrid - 1);
+        std::vector<HandPose> out(poses.size());
+        const double f = cost(s, true, out);
+        if (f < best_f) best_f = f, best_s = s, fitted = out;
+    }
+    const double step = (hi - lo) / (kGrid - 1);
     const double g = (std::sqrt(5.0) - 1) / 2;
-    double a = lo, b = hi, x1 = b - g * (b - a), x2 = a + g * (b - a);
-    double f1 = cost(x1), f2 = cost(x2);
+    double a = std::max(lo, best_s - step), b = std::min(hi, best_s + step);
+    std::vector<HandPose> p1 = fitted, p2 = fitted;
+    double x1 = b - g * (b - a), x2 = a + g * (b - a);
+    double f1 = cost(x1, false, p1), f2 = cost(x2, false, p2);
     while (b - a > 0.01) {
         if (f1 < f2) {
-            b = x2, x2 = x1, f2 = f1, x1 = b - g * (b - a), f1 = cost(x1);
+            b = x2, x2 = x1, f2 = f1, p2 = p1, x1 = b - g * (b - a), p1 = fitted;
+            f1 = cost(x1, false, p1);
         } else {
-            a = x1, x1 = x2, f1 = f2, x2 = a + g * (b - a), f2 = cost(x2);
+            a = x1, x1 = x2, f1 = f2, p1 = p2, x2 = a + g * (b - a), p2 = fitted;
+            f2 = cost(x2, false, p2);
         }
     }
-    const double best = f1 < f2 ? x1 : x2;
+    double best = best_s;
+    std::vector<HandPose> best_poses = fitted;
+    if (std::min(f1, f2) < best_f) {
+        best = f1 < f2 ? x1 : x2;
+        best_poses = f1 < f2 ? p1 : p2;
+    }
     tracker.set_scale(best);
+    poses = best_poses;
     return best;
 }
 

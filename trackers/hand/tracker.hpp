@@ -41,9 +41,9 @@ struct SegmentConfig {
 
 struct HandTrackerConfig {
     SegmentConfig segment;
-    int max_points = 800;          ///< data points per frame after thinning
-    int rigid_iterations = 6;      ///< finger angles held
-    int full_iterations = 14;      ///< all parameters
+    int max_points = 500;          ///< data points per frame after thinning
+    int rigid_iterations = 4;      ///< finger angles held
+    int full_iterations = 10;      ///< all parameters
     double max_distance = 0.04;    ///< metres: data points farther from the model are ignored
     double kernel_scale = 0.012;   ///< Huber scale on the point-to-plane residual (metres)
     double point_weight = 0.2;     ///< point-to-point share beside point-to-plane
@@ -86,12 +86,22 @@ class HandTracker {
     HandFrameResult fit(const DepthImage& depth, const Intrinsics& K, const Image<uint8_t>* mask,
                         const HandPose& start, bool use_temporal);
 
+    /// The best fit (E3D + 0.5 E2D) of one frame from `start` (if given) and from every
+    /// canonical pose aligned to its points: what re-initialisation and calibration run.
+    HandFrameResult fit_search(const DepthImage& depth, const Intrinsics& K,
+                               const Image<uint8_t>* mask, const HandPose* start);
+
     /// Sets the hand's scale (per-user calibration), keeping the current pose.
     void set_scale(double s);
     [[nodiscard]] double scale() const { return scale_; }
     [[nodiscard]] const HandModel& model() const { return model_; }
     [[nodiscard]] const HandTrackerConfig& config() const { return config_; }
     [[nodiscard]] int reinitialisations() const { return reinitialisations_; }
+    /// The pose the next frame starts from (after calibration refits the first frames).
+    void set_previous(const HandPose& pose) {
+        previous_ = pose;
+        have_previous_ = true;
+    }
     /// Forgets the previous frame: the next one is initialised from canonical poses.
     void reset() { have_previous_ = false; }
 
@@ -113,11 +123,16 @@ class HandTracker {
     [[nodiscard]] std::vector<HandPose> canonical_poses(const FrameData& data) const;
 };
 
-/// Picks the scale (in [lo, hi]) that fits the given frames best (mean E3D after a fit from
-/// each frame's pose), by golden-section search; sets it on the tracker and returns it.
+/// Picks the scale (in [lo, hi]) that fits the given frames best, by golden-section search on
+/// the mean of E3D (mm) + 0.5 E2D (pixels) of each frame's best fit (on a coarse grid: the
+/// first frame searched from canonical poses too, each later one from its pose or the previous
+/// frame's fit, so that a first frame initialised wrongly at the wrong scale does not hold the
+/// search): E3D alone cannot see a model too large (its extra surface has no
+/// data), the silhouette does. Sets the scale on the tracker, updates `poses` to the fits at
+/// that scale and returns it.
 double calibrate_scale(HandTracker& tracker, const std::vector<const DepthImage*>& depths,
                        const std::vector<const Image<uint8_t>*>& masks,
-                       const std::vector<HandPose>& poses, const Intrinsics& K, double lo = 0.8,
+                       std::vector<HandPose>& poses, const Intrinsics& K, double lo = 0.8,
                        double hi = 1.25);
 
 }  // namespace vscan::hand
