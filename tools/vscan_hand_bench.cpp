@@ -70,6 +70,10 @@ Command add_hand_bench_command(CLI::App& app) {
     c->add_option("--stride", args->stride, "Play every N-th posture (faster motion)")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
+    c->add_option("--fail-e3d", args->tracker.fail_e3d_mm, "Re-initialise above this E3D (mm)")
+        ->capture_default_str();
+    c->add_option("--fail-e2d", args->tracker.fail_e2d_px, "Re-initialise above this E2D (px)")
+        ->capture_default_str();
     c->add_option("--max-points", args->tracker.max_points, "Data points per frame")
         ->capture_default_str();
     c->add_option("--rigid-iterations", args->tracker.rigid_iterations)->capture_default_str();

@@ -246,6 +246,16 @@ HandFrameResult HandTracker::fit(const DepthImage& depth, const Intrinsics& K,
     return solve(data, start, use_temporal);
 }
 
+std::pair<double, double> HandTracker::failure_thresholds() const {
+    auto median = [](std::vector<double> v) {
+        if (v.empty()) return 0.0;
+        std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+        return v[v.size() / 2];
+    };
+    return {std::max(config_.fail_e3d_mm, config_.fail_ratio * median(recent_e3d_)),
+            std::max(config_.fail_e2d_px, config_.fail_ratio * median(recent_e2d_))};
+}
+
 HandFrameResult HandTracker::fit_search(const DepthImage& depth, const Intrinsics& K,
                                         const Image<uint8_t>* mask, const HandPose* start) {
     const FrameData data = prepare(depth, K, mask);
@@ -275,7 +285,8 @@ HandFrameResult HandTracker::track(const DepthImage& depth, const Intrinsics& K,
     bool search = !have_previous_;
     if (have_previous_) {
         r = solve(data, previous_, true);
-        if (r.e3d_mm > config_.fail_e3d_mm || r.e2d_px > config_.fail_e2d_px) {
+        const auto [e3d_limit, e2d_limit] = failure_thresholds();
+        if (r.e3d_mm > e3d_limit || r.e2d_px > e2d_limit) {
             search = true;
             r.reinitialised = true;
             ++reinitialisations_;
@@ -291,6 +302,12 @@ HandFrameResult HandTracker::track(const DepthImage& depth, const Intrinsics& K,
     }
     previous_ = r.pose;
     have_previous_ = true;
+    auto remember = [](std::vector<double>& v, double x) {
+        v.push_back(x);
+        if (v.size() > 30) v.erase(v.begin());
+    };
+    remember(recent_e3d_, r.e3d_mm);
+    remember(recent_e2d_, r.e2d_px);
     r.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     return r;
 }

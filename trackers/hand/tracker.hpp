@@ -52,9 +52,12 @@ struct HandTrackerConfig {
     double temporal_weight = 1;
     double collision_weight = 1;
     double damping = 1;
-    /// Failure detection: a fit with E3D (mm) or E2D (pixels) above these is re-initialised.
-    double fail_e3d_mm = 5.0;
-    double fail_e2d_px = 4.0;
+    /// Failure detection: a fit whose E3D (mm) or E2D (pixels) exceeds both its floor here and
+    /// `fail_ratio` x the median of the last 30 tracked frames is re-initialised (relative, so
+    /// that a noisier sensor does not re-initialise every frame).
+    double fail_e3d_mm = 3.0;
+    double fail_e2d_px = 2.0;
+    double fail_ratio = 2.0;
     int reinit_rolls = 3;           ///< wrist rotations tried per principal-axis hypothesis
     double sample_spacing = 0.006;  ///< model surface samples for the silhouette term (metres)
 };
@@ -104,6 +107,8 @@ class HandTracker {
     }
     /// Forgets the previous frame: the next one is initialised from canonical poses.
     void reset() { have_previous_ = false; }
+    /// The E3D and E2D above which the next frame counts as failed (see HandTrackerConfig).
+    [[nodiscard]] std::pair<double, double> failure_thresholds() const;
 
   private:
     HandGeometry base_geometry_;
@@ -114,6 +119,7 @@ class HandTracker {
     bool have_previous_ = false;
     HandPose previous_;
     int reinitialisations_ = 0;
+    std::vector<double> recent_e3d_, recent_e2d_;  // of the last tracked frames
     icp::SolverWorkspace workspace_;
 
     struct FrameData;
