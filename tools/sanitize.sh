@@ -24,7 +24,9 @@ JOBS="${JOBS:-2}"
 # bent-tube tests already sanitize. RegisterArticulated.HorseGallopPair (real data, 45 s under
 # ASan) and CliArticulate.RegistersHingedBoxesAndWritesEveryOutput (34 s) run the registration
 # that RegisterArticulated.HingedBoxesPartByPart sanitizes; the CLI's bad-input test still runs.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
+# HandTracker.CalibratesScale (125 s under ASan, 3 s in release) repeats the per-frame fit that
+# HandTracker.FitsOneFrameFromPerturbedTruth and the short sequence test sanitize.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating

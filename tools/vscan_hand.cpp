@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <sstream>
 
@@ -17,6 +18,7 @@
 #include "io/image_io.hpp"
 #include "io/mesh_io.hpp"
 #include "io/sequence.hpp"
+#include "raycast/mesh_raycast.hpp"
 #include "tools/commands.hpp"
 #include "tools/progress.hpp"
 #include "trackers/hand/hand_io.hpp"
@@ -98,11 +100,37 @@ void write_hand_glb(const std::string& path, const HandGeometry& g,
     write_glb_skinned(path, s, a);
 }
 
+/// The depth image in grey (near bright) with the posed model drawn over it, shaded.
+ColorImage overlay_image(const DepthImage& depth, const Intrinsics& K, const HandGeometry& g,
+                         const HandPose& pose) {
+    float lo = std::numeric_limits<float>::infinity(), hi = 0;
+    for (float z : depth.data)
+        if (z > 0) lo = std::min(lo, z), hi = std::max(hi, z);
+    hi = std::min(hi, lo + 0.5f);
+    ColorImage out(depth.width, depth.height, Rgb8(0, 0, 0));
+    for (size_t i = 0; i < depth.size(); ++i) {
+        const float z = depth.data[i];
+        if (!(z > 0)) continue;
+        const float t = hi > lo ? std::clamp((hi - z) / (hi - lo), 0.0f, 1.0f) : 1.0f;
+        const auto v = uint8_t(60 + 180 * t);
+        out.data[i] = Rgb8(v, v, v);
+    }
+    const raycast::MeshScene scene(hand_mesh(g, pose));
+    const raycast::MeshRender r = scene.render(K, Eigen::Isometry3d::Identity());
+    for (size_t i = 0; i < out.size(); ++i) {
+        if (!(r.depth.data[i] > 0)) continue;
+        const float shade = std::fabs(r.normals.data[i].z());
+        const Rgb8 model(uint8_t(230 * shade), uint8_t(120 * shade), uint8_t(40 * shade));
+        out.data[i] = ((out.data[i].cast<int>() + 2 * model.cast<int>()) / 3).cast<uint8_t>();
+    }
+    return out;
+}
+
 struct HandArgs {
     std::string sequence, output, model, prior, intrinsics;
     double depth_scale = 5000.0;
     int threads = 0, calibrate = 10, first_frame = 0, max_frames = -1;
-    bool no_masks = false, no_meshes = false, quiet = false;
+    bool no_masks = false, no_meshes = false, quiet = false, overlay = false;
 };
 
 struct FrameRecord {
@@ -146,12 +174,14 @@ int run_hand(const HandArgs& a) {
     if (fs::exists(gt)) truth = read_joints_csv(gt.string());
     ensure_writable_directory(a.output);
     if (!a.no_meshes) ensure_writable_directory(a.output + "/model");
+    if (a.overlay) ensure_writable_directory(a.output + "/overlay");
 
     HandTracker tracker(geometry, {}, prior);
     std::vector<FrameRecord> records;
     std::vector<DepthImage> calib_depth;
     std::vector<Image<uint8_t>> calib_mask;
     std::vector<size_t> calib_index;
+    std::vector<std::pair<size_t, DepthImage>> overlay_depth;  // --overlay: frames to draw on
     ProgressLine progress;
     const auto t0 = std::chrono::steady_clock::now();
     int skipped = 0;
@@ -175,6 +205,7 @@ int run_hand(const HandArgs& a) {
                         std::to_string(depth.width) + "x" + std::to_string(depth.height));
             }
             rec.result = tracker.track(depth, K, masks ? &mask : nullptr);
+            if (a.overlay) overlay_depth.emplace_back(records.size(), depth);
             if (a.calibrate > 0 && rec.result.hand_found && int(calib_index.size()) < a.calibrate) {
                 calib_depth.push_back(depth);
                 calib_mask.push_back(mask);
@@ -263,6 +294,12 @@ int run_hand(const HandArgs& a) {
             joint_max = std::max(joint_max, r.joint_error_mm);
             ++joint_frames;
         }
+    }
+    for (const auto& [k, depth] : overlay_depth) {
+        const auto& r = records[k];
+        if (r.skipped || !r.result.hand_found) continue;
+        write_rgb_png(a.output + "/overlay/" + fs::path(r.file).stem().string() + ".png",
+                      overlay_image(depth, K, fitted, r.result.pose));
     }
     write_poses_csv(a.output + "/poses.csv", poses);
     write_joints_csv(a.output + "/joints.csv", joints);
@@ -410,6 +447,8 @@ Command add_hand_command(CLI::App& app) {
     c->add_option("--max-frames", a->max_frames, "At most this many frames (-1: all)");
     c->add_flag("--no-masks", a->no_masks, "Ignore mask/ and segment the nearest blob");
     c->add_flag("--no-meshes", a->no_meshes, "Do not write model/<frame>.ply");
+    c->add_flag("--overlay", a->overlay,
+                "Write overlay/<frame>.png: the posed model drawn over the depth image");
     c->add_option("--threads", a->threads, "Worker threads (0: all cores)")
         ->check(CLI::NonNegativeNumber);
     c->add_flag("-q,--quiet", a->quiet, "No progress line");

@@ -177,7 +177,13 @@ const std::array<std::string, kJointCount>& joint_names() {
 Eigen::Matrix<double, kPoseDim, 1> HandPose::parameters() const {
     Eigen::Matrix<double, kPoseDim, 1> p;
     p.head<3>() = t;
-    p.segment<3>(3) = R.eulerAngles(0, 1, 2);
+    // Eigen gives rx in [0, pi]; the equivalent triple (rx - pi, pi - ry, rz - pi) has the
+    // other sign of rx. Keep the one with |ry| <= pi/2 so that small rotations read small.
+    Eigen::Vector3d e = R.eulerAngles(0, 1, 2);
+    auto wrap = [](double a) { return std::remainder(a, 2 * M_PI); };
+    if (std::fabs(wrap(e.y())) > M_PI / 2)
+        e = Eigen::Vector3d(e.x() - M_PI, M_PI - e.y(), e.z() - M_PI);
+    p.segment<3>(3) = Eigen::Vector3d(wrap(e.x()), wrap(e.y()), wrap(e.z()));
     p.tail<kAngles>() = angles;
     return p;
 }

@@ -124,8 +124,8 @@ HandTracker::FrameData HandTracker::prepare(const DepthImage& depth, const Intri
     return f;
 }
 
-HandFrameResult HandTracker::solve(const FrameData& data, const HandPose& start,
-                                   bool use_temporal) {
+HandFrameResult HandTracker::solve(const FrameData& data, const HandPose& start, bool use_temporal,
+                                   int iterations_scale) {
     const auto t0 = std::chrono::steady_clock::now();
     model_.set_pose(start);
     const double n = double(data.points.size());
@@ -166,7 +166,7 @@ HandFrameResult HandTracker::solve(const FrameData& data, const HandPose& start,
     sc.max_iterations = config_.rigid_iterations;
     r.iterations += icp::minimise(model_, terms, sc).iterations;
     model_.set_fingers_frozen(false);
-    sc.max_iterations = config_.full_iterations;
+    sc.max_iterations = config_.full_iterations * iterations_scale;
     r.iterations += icp::minimise(model_, terms, sc).iterations;
 
     r.pose = model_.pose();
@@ -224,7 +224,11 @@ std::vector<HandPose> HandTracker::canonical_poses(const FrameData& data) const 
                 p.angles = prior_.mean;
                 // The points are the near surface: the centre lies a centimetre behind them.
                 const Eigen::Vector3d behind = data.centroid + 0.01 * data.centroid.normalized();
-                p.t = behind - R * (scale_ * centre);
+                p.t = behind - R * centre;
+                poses.push_back(p);
+                // And the open hand: flexion is ambiguous from one view (a finger bent at its
+                // first joint or at its second can cover the same pixels), so both ends are tried.
+                p.angles.setZero();
                 poses.push_back(p);
             }
     return poses;
@@ -266,7 +270,7 @@ HandFrameResult HandTracker::fit_search(const DepthImage& depth, const Intrinsic
     }
     if (start) best = solve(data, *start, false);
     for (const HandPose& p : canonical_poses(data)) {
-        HandFrameResult c = solve(data, p, false);
+        HandFrameResult c = solve(data, p, false, 3);
         if (!best.hand_found || fit_score(c) < fit_score(best)) best = c;
     }
     return best;
@@ -295,7 +299,7 @@ HandFrameResult HandTracker::track(const DepthImage& depth, const Intrinsics& K,
     if (search) {
         const bool failed = r.reinitialised;
         for (const HandPose& start : canonical_poses(data)) {
-            HandFrameResult c = solve(data, start, false);
+            HandFrameResult c = solve(data, start, false, 3);
             if (!r.hand_found || fit_score(c) < fit_score(r)) r = c;
         }
         r.reinitialised = failed;

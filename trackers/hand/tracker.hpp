@@ -125,7 +125,9 @@ class HandTracker {
     struct FrameData;
     [[nodiscard]] FrameData prepare(const DepthImage& depth, const Intrinsics& K,
                                     const Image<uint8_t>* mask) const;
-    HandFrameResult solve(const FrameData& data, const HandPose& start, bool use_temporal);
+    /// `iterations_scale` multiplies the full-parameter iterations (starts far from the answer).
+    HandFrameResult solve(const FrameData& data, const HandPose& start, bool use_temporal,
+                          int iterations_scale = 1);
     [[nodiscard]] std::vector<HandPose> canonical_poses(const FrameData& data) const;
 };
 
