@@ -128,32 +128,45 @@ Command add_hand_bench_command(CLI::App& app) {
                 sc.noise.enabled = a.noise;
                 const auto poses = synth_hand_motion(truth_geometry, sc);
                 HandTracker tracker(default_hand(), a.tracker, prior);
-                double joint = 0, worst = 0, e3d = 0, e2d = 0, ms = 0;
-                int lost = 0;
+                std::vector<HandFrameResult> results;
+                std::vector<HandPose> truths;
                 std::vector<HandSynthFrame> first_frames;
-                std::vector<HandPose> first_poses;
                 for (int k = 0; k < a.frames; ++k) {
                     HandSynthFrame f = render_hand(truth_geometry, poses[size_t(k)], sc.K, sc.noise,
                                                    datasets::frame_seed(sc.seed, k));
-                    HandFrameResult r =
-                        tracker.track(f.depth, sc.K, a.use_masks ? &f.mask : nullptr);
+                    results.push_back(
+                        tracker.track(f.depth, sc.K, a.use_masks ? &f.mask : nullptr));
+                    truths.push_back(f.pose);
                     if (a.calibrate && k < 10) {
                         first_frames.push_back(f);
-                        first_poses.push_back(r.pose);
                         if (k == 9) {
+                            // Calibrate on the first ten frames, then score those frames as
+                            // fitted at the calibrated scale (what vscan hand reports).
                             std::vector<const DepthImage*> d;
                             std::vector<const Image<uint8_t>*> m;
-                            for (auto& ff : first_frames) {
-                                d.push_back(&ff.depth);
-                                m.push_back(a.use_masks ? &ff.mask : nullptr);
+                            std::vector<HandPose> p;
+                            for (int i = 0; i < 10; ++i) {
+                                d.push_back(&first_frames[size_t(i)].depth);
+                                m.push_back(a.use_masks ? &first_frames[size_t(i)].mask : nullptr);
+                                p.push_back(results[size_t(i)].pose);
                             }
-                            const double s = calibrate_scale(tracker, d, m, first_poses, sc.K);
-                            tracker.set_previous(first_poses.back());
-                            r.pose = first_poses.back();
+                            const double s = calibrate_scale(tracker, d, m, p, sc.K);
+                            for (int i = 0; i < 10; ++i) {
+                                const double t = results[size_t(i)].ms;
+                                results[size_t(i)] = tracker.fit(*d[size_t(i)], sc.K, m[size_t(i)],
+                                                                 p[size_t(i)], false);
+                                results[size_t(i)].ms = t;
+                            }
+                            tracker.set_previous(p.back());
                             std::printf("  calibrated scale %.3f (truth %.3f)\n", s, a.scale);
                         }
                     }
-                    const auto truth = joint_positions(truth_geometry, f.pose);
+                }
+                double joint = 0, worst = 0, e3d = 0, e2d = 0, ms = 0;
+                int lost = 0;
+                for (size_t k = 0; k < results.size(); ++k) {
+                    const HandFrameResult& r = results[k];
+                    const auto truth = joint_positions(truth_geometry, truths[k]);
                     const auto est = joint_positions(tracker.model().geometry(), r.pose);
                     double err = 0;
                     for (int j = 0; j < kJointCount; ++j)

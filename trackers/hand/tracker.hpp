@@ -140,7 +140,7 @@ class HandTracker {
 /// that scale and returns it.
 double calibrate_scale(HandTracker& tracker, const std::vector<const DepthImage*>& depths,
                        const std::vector<const Image<uint8_t>*>& masks,
-                       std::vector<HandPose>& poses, const Intrinsics& K, double lo = 0.8,
-                       double hi = 1.25);
+                       std::vector<HandPose>& poses, const Intrinsics& K, double lo = 0.7,
+                       double hi = 1.3);
 
 }  // namespace vscan::hand
