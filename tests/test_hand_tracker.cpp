@@ -244,7 +244,7 @@ TEST(HandTracker, NoHandAndBadMask) {
     const Image<uint8_t> all(K.width, K.height, 255);
     r = tracker.track(empty, K, &all);
     EXPECT_FALSE(r.hand_found);
-    EXPECT_TRUE(segment_hand(empty, nullptr).empty());
+    EXPECT_TRUE(trackers::segment_nearest_blob(empty, nullptr).empty());
     // A far wall alone is no hand either (nothing within the depth range).
     const DepthImage far(K.width, K.height, 3.0f);
     EXPECT_FALSE(tracker.track(far, K).hand_found);
@@ -255,7 +255,7 @@ TEST(HandTracker, NoHandAndBadMask) {
     const Image<uint8_t> small(K.width / 2, K.height, 255);
     EXPECT_THROW((void)tracker.track(f.depth, K, &small), std::invalid_argument);
     EXPECT_THROW((void)tracker.fit(f.depth, K, &small, poses[0], false), std::invalid_argument);
-    EXPECT_THROW((void)segment_hand(f.depth, &small), std::invalid_argument);
+    EXPECT_THROW((void)trackers::segment_nearest_blob(f.depth, &small), std::invalid_argument);
     // An empty mask on a frame with a hand: no hand.
     const Image<uint8_t> none(K.width, K.height, 0);
     EXPECT_FALSE(tracker.track(f.depth, K, &none).hand_found);
@@ -298,7 +298,7 @@ TEST(HandSegment, NearestBlobWithoutMask) {
         // A wall 1.2 m away behind the hand.
         for (float& z : f.depth.data)
             if (!(z > 0)) z = 1.2f;
-        const Image<uint8_t> seg = segment_hand(f.depth, nullptr);
+        const Image<uint8_t> seg = trackers::segment_nearest_blob(f.depth, nullptr);
         ASSERT_EQ(seg.width, f.mask.width);
         ASSERT_EQ(seg.height, f.mask.height);
         size_t both = 0, either = 0;
@@ -310,7 +310,7 @@ TEST(HandSegment, NearestBlobWithoutMask) {
         EXPECT_GT(iou, 0.95) << "frame " << k << ": " << count(seg) << " segmented, "
                              << count(f.mask) << " rendered";
         // The same with the mask given: exactly the mask (every mask pixel has depth).
-        const Image<uint8_t> given = segment_hand(f.depth, &f.mask);
+        const Image<uint8_t> given = trackers::segment_nearest_blob(f.depth, &f.mask);
         EXPECT_EQ(count(given), count(f.mask));
     }
 }

@@ -380,8 +380,9 @@ TEST(BadList, EmptySequences) {
     const std::string none = error_of([&] { TumSequence s(d, small_options()); });
     EXPECT_TRUE(contains(none, d) && contains(none, "neither")) << none;
     write_text(dir.file("depth.txt"), "# only comments\n\n");
+    // Without rgb.txt the sequence is depth-only; an empty depth list still has no frames.
     const std::string no_rgb = error_of([&] { TumSequence s(d, small_options()); });
-    EXPECT_TRUE(contains(no_rgb, "rgb.txt")) << no_rgb;
+    EXPECT_TRUE(contains(no_rgb, d) && contains(no_rgb, "no frames")) << no_rgb;
     write_text(dir.file("rgb.txt"), "");
     const std::string empty = error_of([&] { TumSequence s(d, small_options()); });
     EXPECT_TRUE(contains(empty, d) && contains(empty, "no frames")) << empty;

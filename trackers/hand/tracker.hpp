@@ -2,7 +2,8 @@
 /// @brief Per-frame hand tracking from depth (htrack's articulated ICP, Tagliasacchi et al.
 /// 2015, on the core's solver):
 ///
-///   1. the hand's pixels: a given mask, or the nearest blob in a depth band (segment_hand);
+///   1. the hand's pixels: a given mask, or the nearest blob in a depth band
+///   (trackers::segment_nearest_blob);
 ///   2. data points: those pixels back-projected, thinned to at most `max_points`;
 ///   3. rigid-only iterations (finger angles held), then all 26 parameters, warm-started from
 ///      the previous frame, minimising
@@ -20,34 +21,21 @@
 #include "icp/solver.hpp"
 #include "io/camera.hpp"
 #include "io/image.hpp"
+#include "trackers/common/segment.hpp"
 #include "trackers/hand/hand_model.hpp"
 #include "trackers/hand/hand_terms.hpp"
 
 namespace vscan::hand {
 
-struct SegmentConfig {
-    double band = 0.20;      ///< metres behind the nearest point that still count as hand
-    double min_depth = 0.1;  ///< metres; nearer returns are ignored
-    double max_depth = 1.5;
-    int min_pixels = 60;  ///< a smaller blob (or mask) means "no hand"
-};
-
-/// The hand's pixels: `mask` (non-zero = hand, same size as the depth) restricted to valid
-/// depth when given; else the nearest blob: the pixels within `band` of the nearest valid depth
-/// (its 1st percentile, so a few flying pixels do not decide), 8-connected, the component
-/// holding the nearest of them. Returns 255 / 0 per pixel; empty when no hand is found.
-[[nodiscard]] Image<uint8_t> segment_hand(const DepthImage& depth, const Image<uint8_t>* mask,
-                                          const SegmentConfig& config = {});
-
 struct HandTrackerConfig {
-    SegmentConfig segment;
-    int max_points = 500;          ///< data points per frame after thinning
-    int rigid_iterations = 4;      ///< finger angles held
-    int full_iterations = 10;      ///< all parameters
-    double max_distance = 0.04;    ///< metres: data points farther from the model are ignored
-    double kernel_scale = 0.012;   ///< Huber scale on the point-to-plane residual (metres)
-    double point_weight = 0.2;     ///< point-to-point share beside point-to-plane
-    double silhouette_weight = 1;  ///< relative to the data term (see tracker.cpp)
+    trackers::SegmentConfig segment;  ///< the nearest blob when there is no mask
+    int max_points = 500;             ///< data points per frame after thinning
+    int rigid_iterations = 4;         ///< finger angles held
+    int full_iterations = 10;         ///< all parameters
+    double max_distance = 0.04;       ///< metres: data points farther from the model are ignored
+    double kernel_scale = 0.012;      ///< Huber scale on the point-to-plane residual (metres)
+    double point_weight = 0.2;        ///< point-to-point share beside point-to-plane
+    double silhouette_weight = 1;     ///< relative to the data term (see tracker.cpp)
     double pose_prior_weight = 1;
     double temporal_weight = 1;
     double collision_weight = 1;
