@@ -92,4 +92,39 @@ size_t KdTreeSearch::within(const Eigen::Vector3f& query, float radius,
 
 const PointCloud& KdTreeSearch::cloud() const { return impl_->cloud; }
 
+// ---------------------------------------------------------------------------------------------
+ProjectiveSearch::ProjectiveSearch(PointMap points, PointMap normals, const Intrinsics& K,
+                                   int radius)
+    : points_(std::move(points)),
+      normals_(std::move(normals)),
+      K_(K),
+      radius_(std::max(radius, 0)) {
+    if (!normals_.empty() && (normals_.width != points_.width || normals_.height != points_.height))
+        throw std::invalid_argument("projective search: normal map and point map differ in size");
+}
+
+bool ProjectiveSearch::find(const Eigen::Vector3f& query, float max_distance_sq,
+                            Match& match) const {
+    float u, v;
+    if (!K_.project(query, u, v)) return false;
+    const int cu = int(std::lround(u)), cv = int(std::lround(v));
+    float best = max_distance_sq;
+    int found = -1;
+    for (int y = cv - radius_; y <= cv + radius_; ++y)
+        for (int x = cu - radius_; x <= cu + radius_; ++x) {
+            if (!points_.inside(x, y)) continue;
+            const Eigen::Vector3f& p = points_(x, y);
+            if (!valid(p)) continue;
+            const float d2 = (p - query).squaredNorm();
+            if (d2 <= best) best = d2, found = y * points_.width + x;
+        }
+    if (found < 0) return false;
+    match.point = points_.data[size_t(found)];
+    match.normal = normals_.empty() ? Eigen::Vector3f::Constant(NAN) : normals_.data[size_t(found)];
+    if (!normals_.empty() && !valid(match.normal)) return false;
+    match.distance_sq = best;
+    match.index = found;
+    return true;
+}
+
 }  // namespace vscan::icp

@@ -14,6 +14,8 @@
 #include <Eigen/Core>
 
 #include "icp/point_cloud.hpp"
+#include "io/camera.hpp"
+#include "io/image.hpp"
 
 namespace vscan::icp {
 
@@ -64,6 +66,24 @@ class KdTreeSearch final : public CorrespondenceSearch {
   private:
     struct Impl;
     std::unique_ptr<Impl> impl_;
+};
+
+/// @brief Projective lookup in an organised point map (a depth image back-projected, with its
+/// normals): the query is projected with the camera's intrinsics and the closest valid point in
+/// a (2 radius + 1)^2 window around its pixel is the match (KinectFusion's projective data
+/// association, as a search any term can use). O(window) per query, no index to build. The
+/// maps are copied; invalid entries have NaN x (io/image.hpp).
+class ProjectiveSearch final : public CorrespondenceSearch {
+  public:
+    ProjectiveSearch(PointMap points, PointMap normals, const Intrinsics& K, int radius = 1);
+    [[nodiscard]] bool find(const Eigen::Vector3f& query, float max_distance_sq,
+                            Match& match) const override;
+    [[nodiscard]] bool has_normals() const override { return !normals_.empty(); }
+
+  private:
+    PointMap points_, normals_;
+    Intrinsics K_;
+    int radius_;
 };
 
 }  // namespace vscan::icp

@@ -403,4 +403,28 @@ double GaussianPrior::cost(const Model& model, const Eigen::VectorXd&) const {
     return weight_ * residual(model).squaredNorm();
 }
 
+// ---------------------------------------------------------------------------------------------
+void L1Prior::update(const Model& model) {
+    if (!model.has_values()) throw std::invalid_argument(name_ + ": the model has no values");
+    for (int p : parameters_)
+        if (p < 0 || p >= model.dim())
+            throw std::invalid_argument(name_ + ": parameter " + std::to_string(p) + " of " +
+                                        std::to_string(model.dim()));
+}
+
+void L1Prior::linearise(const Model& model, NormalEquations& equations) const {
+    if (weight_ <= 0) return;
+    const Eigen::VectorXd x = model.value();
+    for (int p : parameters_) {
+        equations.g[p] += 0.5 * weight_ * (x[p] < 0 ? -1.0 : 1.0);
+    }
+}
+
+double L1Prior::cost(const Model& model, const Eigen::VectorXd&) const {
+    const Eigen::VectorXd x = model.value();
+    double sum = 0;
+    for (int p : parameters_) sum += std::fabs(x[p]);
+    return weight_ * sum;
+}
+
 }  // namespace vscan::icp

@@ -12,6 +12,7 @@
 ///                           GaussianPrior: |L (x_S - mu)|^2 on vector parameters S (temporal
 ///                           smoothness with L = I and mu the last frame, a PCA pose prior with
 ///                           L = Sigma^-1/2)
+///                           L1Prior: |x_S|_1 (sparse blendshape weights)
 ///
 /// Data terms weight each match by a robust kernel (icp/kernels.hpp) fixed at update().
 #include <memory>
@@ -151,6 +152,27 @@ class GaussianPrior final : public Term {
     std::string name_;
     std::vector<int> blocks_;  // the blocks that hold parameters_, ascending
     [[nodiscard]] Eigen::VectorXd residual(const Model& model) const;
+};
+
+/// @brief E = weight sum_{i in S} |x_i| over vector parameters S: a sparsity (l1, lasso) prior,
+/// e.g. on blendshape weights so that few expressions explain a frame. It is linear where the
+/// signs hold, so it adds weight / 2 sign(x_i) to g (the normal equations' g is half the
+/// gradient) and nothing to H; at x_i = 0 the sign is taken as +, which suits parameters
+/// bounded below by 0 (the box bounds keep them there).
+class L1Prior final : public Term {
+  public:
+    L1Prior(std::vector<int> parameters, double weight = 1.0, std::string name = "l1_prior")
+        : Term(weight), parameters_(std::move(parameters)), name_(std::move(name)) {}
+    [[nodiscard]] std::string name() const override { return name_; }
+    void declare(const Model&, SparsityPattern&) const override {}  // g only
+    /// Throws std::invalid_argument for a model without values or an index beyond its dimension.
+    void update(const Model& model) override;
+    void linearise(const Model& model, NormalEquations& equations) const override;
+    [[nodiscard]] double cost(const Model& model, const Eigen::VectorXd& step) const override;
+
+  private:
+    std::vector<int> parameters_;
+    std::string name_;
 };
 
 }  // namespace vscan::icp

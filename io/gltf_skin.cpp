@@ -4,12 +4,9 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <sstream>
 #include <stdexcept>
 
-#include <tiny_gltf.h>
-
-#include "io/file_util.hpp"
+#include "io/gltf_buffers.hpp"
 
 namespace vscan {
 
@@ -29,44 +26,7 @@ Eigen::Quaterniond unit(const Eigen::Quaterniond& q, const std::string& path,
     return Eigen::Quaterniond(q.coeffs() / norm);
 }
 
-/// One buffer, its views (each 4-byte aligned) and accessors, as in io/mesh_io.cpp.
-struct Builder {
-    tinygltf::Model model;
-    std::vector<unsigned char> buffer;
-
-    /// target 0: none (animation and inverse-bind-matrix data must not have one).
-    int view(const void* data, size_t bytes, int target, size_t stride = 0) {
-        tinygltf::BufferView view;
-        view.buffer = 0;
-        view.byteOffset = buffer.size();
-        view.byteLength = bytes;
-        view.byteStride = stride;
-        view.target = target;
-        const auto* p = static_cast<const unsigned char*>(data);
-        buffer.insert(buffer.end(), p, p + bytes);
-        buffer.resize((buffer.size() + 3) / 4 * 4, 0);
-        model.bufferViews.push_back(view);
-        return int(model.bufferViews.size()) - 1;
-    }
-
-    int accessor(int view, int component, int type, size_t count, bool normalized = false) {
-        tinygltf::Accessor accessor;
-        accessor.bufferView = view;
-        accessor.byteOffset = 0;
-        accessor.componentType = component;
-        accessor.type = type;
-        accessor.count = count;
-        accessor.normalized = normalized;
-        model.accessors.push_back(accessor);
-        return int(model.accessors.size()) - 1;
-    }
-
-    /// A tightly packed float accessor of `data` (count elements of `type`).
-    int floats(const std::vector<float>& data, int type, size_t count, int target = 0) {
-        return accessor(view(data.data(), 4 * data.size(), target), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                        type, count);
-    }
-};
+using gltf::Builder;
 
 /// Checks everything before anything is built, so that a bad input leaves no file behind.
 void check(const std::string& path, const SkinnedMesh& mesh, const SkinAnimation& animation) {
@@ -286,8 +246,6 @@ void write_glb_skinned(const std::string& path, const SkinnedMesh& mesh,
     check(path, mesh, animation);
     const size_t J = mesh.joints.size();
     Builder b;
-    b.model.asset.version = "2.0";
-    b.model.asset.generator = "vscan";
 
     tinygltf::Mesh gltf_mesh;
     gltf_mesh.primitives.push_back(add_primitive(b, mesh));
@@ -306,16 +264,7 @@ void write_glb_skinned(const std::string& path, const SkinnedMesh& mesh,
     scene.nodes = {int(J), 0};
     b.model.scenes.push_back(scene);
     b.model.defaultScene = 0;
-
-    tinygltf::Buffer buffer;
-    buffer.data = std::move(b.buffer);
-    b.model.buffers.push_back(std::move(buffer));
-
-    std::ostringstream stream;
-    tinygltf::TinyGLTF writer;
-    if (!writer.WriteGltfSceneToStream(&b.model, stream, false, true))
-        throw std::runtime_error("cannot encode glTF for '" + path + "'");
-    write_file_atomically(path, stream.str());
+    b.write(path);
 }
 
 }  // namespace vscan

@@ -19,6 +19,8 @@ foreach(src ${VSCAN_TEST_SOURCES})
     set(libs vscan_articulate)
   elseif(name MATCHES "^test_hand_")
     set(libs vscan_hand)
+  elseif(name MATCHES "^test_face_")
+    set(libs vscan_face)
   else()
     set(libs vscan_scanner vscan_datasets)
   endif()
@@ -36,6 +38,7 @@ endforeach()
 find_package(OpenCV REQUIRED COMPONENTS core video)
 target_link_libraries(test_icp_flow PRIVATE ${OpenCV_LIBS})
 
-# The skinned glTF test reads the writer's output back with tinygltf, which vscan_io links
-# privately.
+# The skinned and morph-target glTF tests read the writers' output back with tinygltf, which
+# vscan_io links privately.
 target_link_libraries(test_io_gltf_skin PRIVATE TinyGLTF::TinyGLTF)
+target_link_libraries(test_io_gltf_morph PRIVATE TinyGLTF::TinyGLTF)

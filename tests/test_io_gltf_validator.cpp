@@ -12,6 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "io/gltf_morph.hpp"
 #include "io/gltf_skin.hpp"
 #include "io/mesh_io.hpp"
 
@@ -145,6 +146,54 @@ SkinAnimation curl(const SkinnedMesh& mesh, int frames, double t0) {
     return animation;
 }
 
+/// A face-like blendshape mesh: a curved, coloured n x n grid with 10 targets (one all zero).
+MorphMesh morph_face(int n) {
+    MorphMesh mesh;
+    for (int j = 0; j < n; ++j)
+        for (int i = 0; i < n; ++i) {
+            const float x = float(i) / float(n - 1) - 0.5f, y = float(j) / float(n - 1) - 0.5f;
+            mesh.positions.emplace_back(0.15f * x, 0.2f * y, 0.05f * std::cos(2.0f * x));
+            mesh.normals.emplace_back(std::sin(2.0f * x), 0.0f, 1.0f);
+            mesh.colors.emplace_back(uint8_t(220), uint8_t(180 + 5 * i), uint8_t(150 + 5 * j));
+        }
+    for (int j = 0; j + 1 < n; ++j)
+        for (int i = 0; i + 1 < n; ++i) {
+            const auto a = uint32_t(j * n + i), m = uint32_t(n);
+            mesh.triangles.push_back({a, a + 1, a + m + 1});
+            mesh.triangles.push_back({a, a + m + 1, a + m});
+        }
+    for (int t = 0; t < 10; ++t) {
+        mesh.target_names.push_back("shape" + std::to_string(t));
+        std::vector<Eigen::Vector3f> target;
+        for (const Eigen::Vector3f& p : mesh.positions)
+            target.push_back(t == 9 ? Eigen::Vector3f::Zero()
+                                    : Eigen::Vector3f(0.01f * std::sin(float(t) + 20 * p.x()),
+                                                      -0.02f * float(t % 3) * (p.y() + 0.1f),
+                                                      0.005f * float(t) * p.x() * p.y()));
+        mesh.targets.push_back(target);
+    }
+    return mesh;
+}
+
+/// `frames` frames at 30 Hz from t0: weights in [0, 1], the head moving and turning (keys in
+/// alternating hemispheres, not unit) when `pose`.
+MorphAnimation morph_talk(int frames, double t0, bool pose) {
+    MorphAnimation animation;
+    for (int k = 0; k < frames; ++k) {
+        animation.times.push_back(t0 + k / 30.0);
+        std::vector<float> weights;
+        for (int t = 0; t < 10; ++t)
+            weights.push_back(0.5f + 0.5f * std::sin(0.3f * float(k) + float(t)));
+        animation.weights.push_back(weights);
+        if (!pose) continue;
+        animation.translations.emplace_back(0.01 * k, -0.02, 0.6 + 0.002 * k);
+        Eigen::Quaterniond q(Eigen::AngleAxisd(0.05 * k, Eigen::Vector3d(0.2, 1, 0).normalized()));
+        q.coeffs() *= k % 2 ? -1.5 : 1.0;
+        animation.rotations.push_back(q);
+    }
+    return animation;
+}
+
 }  // namespace
 
 TEST(GltfValidator, TriangleMeshHasNoErrorsOrWarnings) {
@@ -243,4 +292,47 @@ TEST(GltfValidator, SkinnedAnimationHasNoErrorsOrWarnings) {
     for (size_t i = 0; i < many.joint.size(); i += 2) many.joint[i] = int(many.joints.size()) - 1;
     write_glb_skinned(dir.file("many.glb"), many, curl(many, 4, 0.0));
     expect_clean(dir.file("many.glb"));
+}
+
+TEST(GltfValidator, MorphFaceHasNoErrorsOrWarnings) {
+    if (!have_validator())
+        GTEST_SKIP() << "node or " << kModules / "gltf-validator"
+                     << " missing";
+    TempDir dir("gltf_validator_morph");
+    const MorphMesh face = morph_face(12);
+    const auto expect_spotless = [&](const std::string& file, int animations) {
+        const nlohmann::json report = validate(file);
+        const auto& issues = report["issues"];
+        EXPECT_EQ(issues["numErrors"], 0) << issues.dump(2);
+        EXPECT_EQ(issues["numWarnings"], 0) << issues.dump(2);
+        EXPECT_EQ(issues["numInfos"], 0) << issues.dump(2);
+        EXPECT_EQ(issues["numHints"], 0) << issues.dump(2);
+        EXPECT_EQ(report["info"]["animationCount"], animations) << report.dump(2);
+        EXPECT_EQ(report["info"]["hasMorphTargets"], true) << report.dump(2);
+    };
+    // Weights and the pose; weights only; no animation.
+    write_glb_morph(dir.file("face.glb"), face, morph_talk(20, 1.7e9, true));
+    expect_spotless(dir.file("face.glb"), 1);
+    write_glb_morph(dir.file("weights.glb"), face, morph_talk(20, 0.0, false));
+    expect_spotless(dir.file("weights.glb"), 1);
+    write_glb_morph(dir.file("still.glb"), face);
+    expect_spotless(dir.file("still.glb"), 0);
+    // A single frame; rotation only; without normals, colours and names.
+    write_glb_morph(dir.file("one.glb"), face, morph_talk(1, 3.0, true));
+    expect_spotless(dir.file("one.glb"), 1);
+    MorphAnimation turn = morph_talk(8, 0.0, true);
+    turn.translations.clear();
+    write_glb_morph(dir.file("turn.glb"), face, turn);
+    expect_spotless(dir.file("turn.glb"), 1);
+    MorphMesh plain = face;
+    plain.normals.clear();
+    plain.colors.clear();
+    plain.target_names.clear();
+    write_glb_morph(dir.file("plain.glb"), plain, morph_talk(5, 0.0, false));
+    expect_spotless(dir.file("plain.glb"), 1);
+    // Points only, with targets.
+    MorphMesh points = face;
+    points.triangles.clear();
+    write_glb_morph(dir.file("points.glb"), points, morph_talk(5, 0.0, true));
+    expect_clean(dir.file("points.glb"));
 }

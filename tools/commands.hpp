@@ -30,5 +30,6 @@ Command add_articulate_bench_command(CLI::App& app);
 Command add_hand_command(CLI::App& app);
 Command add_synth_hand_command(CLI::App& app);
 Command add_hand_bench_command(CLI::App& app);
+Command add_face_bench_command(CLI::App& app);
 
 }  // namespace vscan::cli

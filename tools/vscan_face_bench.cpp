@@ -1,0 +1,159 @@
+// vscan face-bench: the face tracker on synthetic sequences rendered in memory (the ICT Face
+// Model when present, else the built-in face), scored against the exact weights, face-area
+// vertices and head poses.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <random>
+
+#include <nlohmann/json.hpp>
+
+#include "io/file_util.hpp"
+#include "tools/commands.hpp"
+#include "trackers/face/face_tracker.hpp"
+#include "trackers/face/synth_face.hpp"
+
+namespace vscan::cli {
+namespace {
+
+struct FaceBenchArgs {
+    std::string model = "../shared/data/ict_facekit";
+    double model_scale = 0.01;
+    int frames = 90, sequences = 2, calibrate = 0;
+    bool noise = true, unknown_identity = false;
+    std::string json;
+    face::FaceTrackerConfig tracker;
+};
+
+}  // namespace
+
+Command add_face_bench_command(CLI::App& app) {
+    auto a = std::make_shared<FaceBenchArgs>();
+    CLI::App* c =
+        app.add_subcommand("face-bench",
+                           "Face tracker on synthetic RGB-D (ICT Face Model or the built-in face): "
+                           "weight RMSE, face vertex error, head pose error, fps");
+    c->add_option("--model", a->model, "Blendshape folder, or `builtin` (missing: built-in)")
+        ->capture_default_str();
+    c->add_option("--model-scale", a->model_scale, "Model units to metres (ICT: 0.01)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--frames", a->frames, "Frames per sequence")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--sequences", a->sequences, "Sequences (seeds 1..N)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_flag("--unknown-identity", a->unknown_identity,
+                "Render people of random identity weights (the tracker starts from the mean face)");
+    c->add_option("--calibrate", a->calibrate, "Frames to fit the identity on first")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_flag("!--no-noise", a->noise, "Exact depth");
+    c->add_option("--max-points", a->tracker.max_points)->capture_default_str();
+    c->add_option("--rigid-iterations", a->tracker.rigid_iterations)->capture_default_str();
+    c->add_option("--full-iterations", a->tracker.full_iterations)->capture_default_str();
+    c->add_option("--sparsity", a->tracker.sparsity_weight)->capture_default_str();
+    c->add_option("--temporal", a->tracker.temporal_weight)->capture_default_str();
+    c->add_option("--json", a->json, "Write the figures as JSON");
+    return {
+        c, [a]() -> int {
+            using namespace vscan::face;
+            const bool ict = a->model != "builtin" && std::filesystem::is_directory(a->model);
+            const BlendshapeRig rig =
+                ict ? read_blendshape_folder(a->model, a->model_scale) : default_face();
+            std::printf(
+                "face-bench: %s (%d expressions, %d identity shapes, %zu vertices), %d "
+                "sequence(s) of %d frames, %s%s\n",
+                ict ? a->model.c_str() : "built-in face", rig.expressions(), rig.identities(),
+                rig.neutral.size(), a->sequences, a->frames,
+                a->noise ? "sensor noise" : "exact depth",
+                a->unknown_identity ? ", unknown identity" : "");
+            std::printf("%-5s %10s %12s %10s %10s %9s %7s %7s\n", "seq", "weight RMSE",
+                        "face vert mm", "pose mm", "pose deg", "RMSE mm", "reinit", "fps");
+            nlohmann::json out;
+            out["sequences"] = nlohmann::json::array();
+            double all_w = 0, all_v = 0, all_t = 0, all_r = 0, all_ms = 0;
+            int all_n = 0;
+            std::vector<int> face = rig.face_vertices;
+            if (face.empty())
+                for (int v = 0; v < int(rig.neutral.size()); ++v) face.push_back(v);
+            for (int s = 0; s < a->sequences; ++s) {
+                FaceSynthConfig sc;
+                sc.frames = a->frames;
+                sc.seed = uint32_t(1 + s);
+                sc.noise.enabled = a->noise;
+                if (a->unknown_identity && rig.identities() > 0) {
+                    std::mt19937 rng(100 + s);
+                    std::normal_distribution<double> g(0, 1);
+                    sc.identity = Eigen::VectorXd(rig.identities());
+                    for (int j = 0; j < rig.identities(); ++j)
+                        sc.identity[j] = std::clamp(g(rng), -2.0, 2.0);
+                }
+                const auto truth = synth_face_motion(rig, sc);
+                FaceTracker tracker(rig, a->tracker);
+                if (a->calibrate > 0) tracker.set_calibrating(true);
+                double w2 = 0, vsum = 0, tsum = 0, rsum = 0, ms = 0, rm = 0;
+                size_t wn = 0;
+                for (int n = 0; n < a->frames; ++n) {
+                    if (a->calibrate > 0 && n == a->calibrate) tracker.set_calibrating(false);
+                    const FaceSynthFrame f = render_face(rig, truth[size_t(n)], sc.K, sc.noise,
+                                                         datasets::frame_seed(sc.seed, n));
+                    const FaceFrameResult r = tracker.track(f.depth, sc.K);
+                    ms += r.ms;
+                    rm += r.rmse_mm;
+                    const FaceState& g = truth[size_t(n)];
+                    for (int k = 0; k < rig.expressions(); ++k, ++wn) {
+                        const double d = r.state.weights[k] - g.weights[k];
+                        w2 += d * d;
+                    }
+                    const auto est = rig.shape(r.state.weights, r.state.identity);
+                    const auto gt = rig.shape(g.weights, g.identity);
+                    double v = 0;
+                    for (int i : face)
+                        v += (r.state.pose * est[size_t(i)].cast<double>() -
+                              g.pose * gt[size_t(i)].cast<double>())
+                                 .norm();
+                    vsum += 1e3 * v / double(face.size());
+                    tsum += 1e3 * (r.state.pose.translation() - g.pose.translation()).norm();
+                    rsum += Eigen::AngleAxisd(r.state.pose.linear() * g.pose.linear().transpose())
+                                .angle() *
+                            180 / M_PI;
+                }
+                const double n = a->frames;
+                const double wr = std::sqrt(w2 / double(std::max<size_t>(wn, 1)));
+                std::printf("%-5d %10.4f %12.3f %10.3f %10.3f %9.3f %7d %7.1f\n", s, wr, vsum / n,
+                            tsum / n, rsum / n, rm / n, tracker.reinitialisations(), 1e3 * n / ms);
+                out["sequences"].push_back({{"seed", sc.seed},
+                                            {"weight_rmse", wr},
+                                            {"face_vertex_error_mm", vsum / n},
+                                            {"pose_error_mm", tsum / n},
+                                            {"pose_error_deg", rsum / n},
+                                            {"data_rmse_mm", rm / n},
+                                            {"fps", 1e3 * n / ms}});
+                all_w += wr * wr * n;
+                all_v += vsum;
+                all_t += tsum;
+                all_r += rsum;
+                all_ms += ms;
+                all_n += a->frames;
+            }
+            const double n = all_n;
+            std::printf("%-5s %10.4f %12.3f %10.3f %10.3f %9s %7s %7.1f\n", "all",
+                        std::sqrt(all_w / n), all_v / n, all_t / n, all_r / n, "", "",
+                        1e3 * n / all_ms);
+            std::printf(
+                "(pose error: the head's origin, which lies behind the face; face vertex "
+                "error: mean over the face area)\n");
+            out["weight_rmse"] = std::sqrt(all_w / n);
+            out["face_vertex_error_mm"] = all_v / n;
+            out["pose_error_mm"] = all_t / n;
+            out["pose_error_deg"] = all_r / n;
+            out["fps"] = 1e3 * n / all_ms;
+            if (!a->json.empty()) write_file_atomically(a->json, out.dump(2) + "\n");
+            return 0;
+        }};
+}
+
+}  // namespace vscan::cli

@@ -1,0 +1,108 @@
+#pragma once
+/// @brief A blendshape face as a model of the registration core (icp/model.hpp).
+///
+/// e(y, x) = b0 + sum_k x_k d_k + sum_j y_j e_j, moved by the head pose (R, t): the expression
+/// weights x_k in [0, 1] (d_k = expression k minus the neutral), the identity weights y_j
+/// (e_j = identity shape j minus the neutral, bounded to +-3 standard deviations) fixed after
+/// calibration (Weise et al. 2011; Bouaziz et al. 2013). The Jacobian of vertex v is
+/// [-[p - t]x | I] for the pose, R d_k(v) per expression and R e_j(v) per identity shape.
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "icp/model.hpp"
+#include "io/mesh.hpp"
+
+namespace vscan::face {
+
+/// @brief A rig: the neutral mesh, the expression and identity deltas (same vertex order), and
+/// the vertex sets tracking uses. Metres.
+struct BlendshapeRig {
+    std::vector<Eigen::Vector3f> neutral;
+    std::vector<std::array<int, 3>> triangles;
+    std::vector<std::string> names;                    ///< expressions, by file stem
+    std::vector<std::vector<Eigen::Vector3f>> deltas;  ///< per expression
+    std::vector<std::string> identity_names;
+    std::vector<std::vector<Eigen::Vector3f>> identity_deltas;
+    std::vector<int> face_vertices;   ///< the face area (data term); all vertices if empty
+    std::vector<int> rigid_vertices;  ///< without mouth and eyes (the rigid stage); face if empty
+    std::string source = "built-in";
+
+    [[nodiscard]] int expressions() const { return int(names.size()); }
+    [[nodiscard]] int identities() const { return int(identity_names.size()); }
+    /// The mesh at weights x, identity y (either may be empty: zeros), in model coordinates.
+    [[nodiscard]] std::vector<Eigen::Vector3f> shape(const Eigen::VectorXd& x,
+                                                     const Eigen::VectorXd& y = {}) const;
+    /// Throws std::invalid_argument saying what is inconsistent.
+    void validate() const;
+};
+
+/// The built-in face, made here: a head-like surface (an ellipsoid with brow ridge, nose,
+/// cheeks, lips and chin) and ten expressions (jawOpen, mouthSmile_L/R, browUp_L/R, browDown,
+/// eyeBlink_L/R, mouthPucker, cheekPuff) as smooth local displacement fields, plus two identity
+/// shapes (wider face, longer nose). Metres; faces +z, y up.
+[[nodiscard]] BlendshapeRig default_face();
+
+/// Reads a folder of OBJ files of one topology: the neutral (`neutral.obj` or ICT's
+/// `generic_neutral_mesh.obj`), identity shapes (`identity*.obj`) and expressions (every other
+/// `.obj`, named by stem), scaled by `scale` (ICT is in centimetres: 0.01). When the folder has
+/// ICT's `vertex_indices.json`, its fitting and rigid vertex sets become face_vertices and
+/// rigid_vertices. Throws std::runtime_error naming the file (and line) of a malformed OBJ or a
+/// file of another vertex count.
+[[nodiscard]] BlendshapeRig read_blendshape_folder(const std::string& directory, double scale);
+
+/// The head pose and weights of one frame.
+struct FaceState {
+    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();  ///< model -> camera
+    Eigen::VectorXd weights;                                 ///< one per expression
+    Eigen::VectorXd identity;                                ///< one per identity shape
+};
+
+/// The posed mesh (camera frame when `pose` is the head pose), with vertex normals.
+[[nodiscard]] TriMesh face_mesh(const BlendshapeRig& rig, const FaceState& state);
+
+/// @brief The rig as a core model over a subset of its vertices (the model points): block 0 the
+/// pose (R <- exp(w) R, t added; columns w then t), then one block per expression weight
+/// ([0, 1]) and per identity weight ([-3, 3]).
+class FaceModel final : public icp::Model {
+  public:
+    FaceModel(const BlendshapeRig& rig, std::vector<int> vertices);
+
+    [[nodiscard]] const icp::BlockLayout& layout() const override { return layout_; }
+    [[nodiscard]] size_t size() const override { return vertices_.size(); }
+    [[nodiscard]] Eigen::Vector3d point(size_t i) const override { return current_[i]; }
+    void jacobian(size_t i, icp::PointJacobian& J) const override;
+    void retract(const Eigen::VectorXd& dx) override;
+    [[nodiscard]] std::vector<double> state() const override;
+    void set_state(const std::vector<double>& state) override;
+    [[nodiscard]] bool bounded() const override { return true; }
+    [[nodiscard]] Eigen::VectorXd value() const override;
+    [[nodiscard]] Eigen::VectorXd lower() const override;
+    [[nodiscard]] Eigen::VectorXd upper() const override;
+    [[nodiscard]] double step_size(const Eigen::VectorXd& dx) const override;
+
+    void set(const FaceState& s);
+    [[nodiscard]] FaceState get() const;
+    /// Holds expression and / or identity weights where they are (bounds pinned).
+    void set_frozen(bool expressions, bool identity) {
+        freeze_expressions_ = expressions;
+        freeze_identity_ = identity;
+    }
+    [[nodiscard]] const std::vector<int>& vertices() const { return vertices_; }
+    /// Parameter indices of the expression weights (for priors on them).
+    [[nodiscard]] std::vector<int> expression_parameters() const;
+
+  private:
+    const BlendshapeRig* rig_;
+    std::vector<int> vertices_;
+    icp::BlockLayout layout_;
+    Eigen::Matrix3d R_ = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d t_ = Eigen::Vector3d::Zero();
+    Eigen::VectorXd x_, y_;
+    bool freeze_expressions_ = false, freeze_identity_ = true;
+    std::vector<Eigen::Vector3d> local_, current_;  // per model point: model frame, camera frame
+    void update();
+};
+
+}  // namespace vscan::face

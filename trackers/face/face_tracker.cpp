@@ -1,0 +1,217 @@
+#include "trackers/face/face_tracker.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+
+#include "icp/correspondence.hpp"
+#include "icp/solver.hpp"
+#include "icp/terms.hpp"
+
+namespace vscan::face {
+namespace {
+
+/// The model +z towards the camera and y up: a half turn about x.
+Eigen::Matrix3d facing_camera() {
+    return Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).matrix();
+}
+
+double median(std::vector<double> v) {
+    if (v.empty()) return 0;
+    std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+    return v[v.size() / 2];
+}
+
+}  // namespace
+
+FaceTracker::FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& config)
+    : rig_(&rig), config_(config), model_(rig, [&] {
+          std::vector<int> face = rig.face_vertices;
+          if (face.empty()) {
+              face.resize(rig.neutral.size());
+              std::iota(face.begin(), face.end(), 0);
+          }
+          // Evenly thinned to max_points (the vertex order of a mesh is spatially coherent).
+          const size_t stride = std::max<size_t>(1, (face.size() + size_t(config.max_points) - 1) /
+                                                        size_t(std::max(config.max_points, 1)));
+          std::vector<int> out;
+          for (size_t k = 0; k < face.size(); k += stride) out.push_back(face[k]);
+          return out;
+      }()) {
+    rig.validate();
+    std::vector<int> rigid = rig.rigid_vertices;
+    std::sort(rigid.begin(), rigid.end());
+    const auto& v = model_.vertices();
+    for (size_t i = 0; i < v.size(); ++i)
+        if (rigid.empty() || std::binary_search(rigid.begin(), rigid.end(), v[i]))
+            rigid_points_.push_back(i);
+    if (rigid_points_.size() < 20)
+        for (size_t i = 0; i < v.size(); ++i) rigid_points_.push_back(i);
+    previous_.weights = Eigen::VectorXd::Zero(rig.expressions());
+    previous_.identity = Eigen::VectorXd::Zero(rig.identities());
+}
+
+void FaceTracker::set_calibrating(bool on) {
+    if (calibrating_ && !on && !identity_samples_.empty()) {
+        Eigen::VectorXd mean = Eigen::VectorXd::Zero(rig_->identities());
+        for (const auto& y : identity_samples_) mean += y;
+        previous_.identity = mean / double(identity_samples_.size());
+        identity_samples_.clear();
+    }
+    calibrating_ = on;
+}
+
+FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& normals,
+                                   const Intrinsics& K, const FaceState& start, bool temporal,
+                                   int iterations_scale) {
+    FaceFrameResult r;
+    model_.set(start);
+    const icp::ProjectiveSearch search(points, normals, K, 1);
+    icp::DataTermConfig dc;
+    dc.plane_weight = 1.0;
+    dc.point_weight = 0.0;
+    dc.kernel = icp::RobustKernel{icp::KernelType::Tukey, float(config_.kernel_scale)};
+    dc.max_distance = float(config_.max_distance);
+    icp::SolverConfig sc;
+    sc.min_residuals = 20;
+    sc.tolerance = 1e-4;
+    // Rigid: the pose alone on the rigid vertices.
+    {
+        icp::PointToTargetTerm data(search, dc, 1.0 / double(rigid_points_.size()), rigid_points_);
+        icp::DampingTerm damping(config_.damping * 1e-9);
+        model_.set_frozen(true, true);
+        sc.max_iterations = config_.rigid_iterations * iterations_scale;
+        r.iterations += icp::minimise(model_, {&data, &damping}, sc).iterations;
+    }
+    // Joint: pose and expression (and identity while calibrating).
+    icp::PointToTargetTerm data(search, dc, 1.0 / double(model_.size()));
+    const std::vector<int> ex = model_.expression_parameters();
+    // A weight change of 0.1 between frames costs as a (0.025 mm)^2 mean residual; the l1 prior
+    // as (0.035 mm)^2 per unit of total weight: light, since an expression with a small support
+    // (a blink) moves few vertices and a heavier prior holds it back (measured on the built-in
+    // face: weight RMSE 0.27 at 30x these, 0.076 here, 0.117 without either).
+    icp::GaussianPrior smooth(ex, previous_.weights,
+                              Eigen::MatrixXd::Identity(int(ex.size()), int(ex.size())),
+                              temporal ? config_.temporal_weight * 6e-8 : 0.0, "temporal");
+    icp::L1Prior sparse(ex, config_.sparsity_weight * 1.2e-9, "sparsity");
+    icp::DampingTerm damping(config_.damping * 1e-9);
+    std::vector<icp::Term*> terms = {&data, &sparse, &damping};
+    if (temporal) terms.push_back(&smooth);
+    model_.set_frozen(false, !calibrating_);
+    sc.max_iterations = config_.full_iterations * iterations_scale;
+    const icp::SolverReport rep = icp::minimise(model_, terms, sc);
+    r.iterations += rep.iterations;
+    const icp::TermReport tr = data.report(model_);
+    r.rmse_mm = 1e3 * tr.rmse;
+    r.matches = tr.inliers;
+    r.state = model_.get();
+    r.face_found = r.matches >= 20;
+    return r;
+}
+
+FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
+                                   const std::optional<Eigen::Vector4i>& roi) {
+    const auto t0 = std::chrono::steady_clock::now();
+    DepthImage d = depth;
+    if (roi) {
+        const Eigen::Vector4i& b = *roi;
+        for (int v = 0; v < d.height; ++v)
+            for (int u = 0; u < d.width; ++u)
+                if (u < b[0] || v < b[1] || u >= b[0] + b[2] || v >= b[1] + b[3]) d(u, v) = 0;
+    }
+    const Image<uint8_t> mask = trackers::segment_nearest_blob(d, nullptr, config_.segment);
+    FaceFrameResult r;
+    r.state = previous_;
+    if (mask.empty()) {
+        have_previous_ = false;
+        return r;
+    }
+    // The face's points and normals (central differences, facing the camera).
+    PointMap points(d.width, d.height, invalid_point()),
+        normals(d.width, d.height, invalid_point());
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    size_t count = 0;
+    for (int v = 0; v < d.height; ++v)
+        for (int u = 0; u < d.width; ++u)
+            if (mask(u, v)) {
+                points(u, v) = K.backproject(float(u), float(v), d(u, v));
+                centroid += points(u, v).cast<double>();
+                ++count;
+            }
+    centroid /= double(count);
+    // Differences over +-3 pixels: sensor noise (~1.5 mm at arm's length) on a face's gentle
+    // slopes would otherwise tilt the normals by tens of degrees.
+    const int h = 3;
+    for (int v = h; v + h < d.height; ++v)
+        for (int u = h; u + h < d.width; ++u) {
+            const auto& l = points(u - h, v);
+            const auto& rr = points(u + h, v);
+            const auto& t = points(u, v - h);
+            const auto& b = points(u, v + h);
+            if (!valid(points(u, v)) || !valid(l) || !valid(rr) || !valid(t) || !valid(b)) continue;
+            if ((rr - l).norm() > 0.05f || (b - t).norm() > 0.05f) continue;  // across an edge
+            Eigen::Vector3f n = (rr - l).cross(b - t);
+            if (!(n.norm() > 0)) continue;
+            n.normalize();
+            if (n.dot(points(u, v)) > 0) n = -n;
+            normals(u, v) = n;
+        }
+    FaceState start = previous_;
+    if (!have_previous_) {
+        // The face's front towards the camera, its vertices' centroid on the points' centroid.
+        Eigen::Vector3d c = Eigen::Vector3d::Zero();
+        const auto& verts = model_.vertices();
+        const auto shape = rig_->shape(Eigen::VectorXd(), previous_.identity);
+        for (int v : verts) c += shape[size_t(v)].cast<double>();
+        c /= double(verts.size());
+        start.pose = Eigen::Isometry3d::Identity();
+        start.pose.linear() = config_.facing_camera ? facing_camera() : Eigen::Matrix3d::Identity();
+        start.pose.translation() = centroid - start.pose.linear() * c;
+        start.weights = Eigen::VectorXd::Zero(rig_->expressions());
+    }
+    if (have_previous_) {
+        r = solve(points, normals, K, start, true);
+    } else {
+        // First frame (or after the face was lost): a few head turns, longer iterations; the
+        // best by RMSE with unmatched vertices counted against it.
+        auto score = [&](const FaceFrameResult& c) {
+            return c.rmse_mm + 5.0 * (1.0 - double(c.matches) / double(model_.size()));
+        };
+        bool first = true;
+        for (double yaw : {0.0, -0.45, 0.45})
+            for (double pitch : {0.0, -0.25, 0.25}) {
+                FaceState s = start;
+                s.pose.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).matrix() *
+                                  Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()).matrix() *
+                                  start.pose.linear();
+                // Turned about the points' centroid, which stays where it is.
+                s.pose.translation() = centroid + s.pose.linear() *
+                                                      start.pose.linear().transpose() *
+                                                      (start.pose.translation() - centroid);
+                FaceFrameResult c = solve(points, normals, K, s, false, 4);
+                if (first || (c.face_found && score(c) < score(r))) r = c;
+                first = false;
+            }
+    }
+    if (have_previous_ && recent_rmse_.size() >= 5 &&
+        r.rmse_mm > config_.fail_ratio * median(recent_rmse_)) {
+        FaceState neutral = previous_;
+        neutral.weights.setZero();
+        FaceFrameResult again = solve(points, normals, K, neutral, false);
+        if (again.face_found && again.rmse_mm < r.rmse_mm) r = again;
+        r.reinitialised = true;
+        ++reinitialisations_;
+    }
+    if (r.face_found) {
+        if (calibrating_) identity_samples_.push_back(r.state.identity);
+        previous_ = r.state;
+        have_previous_ = true;
+        recent_rmse_.push_back(r.rmse_mm);
+        if (recent_rmse_.size() > 30) recent_rmse_.erase(recent_rmse_.begin());
+    }
+    r.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+}
+
+}  // namespace vscan::face

@@ -1,0 +1,78 @@
+#pragma once
+/// @brief Per-frame face tracking from depth (Weise et al. 2011, on the core's solver):
+///
+///   1. the face's pixels: the nearest blob in a depth band (trackers/common/segment.hpp), or a
+///      region of interest; their points and normals (an organised map);
+///   2. the head pose by robust point-to-plane ICP against the current expression, on the rigid
+///      vertices (the face without mouth and eyes), expression weights held;
+///   3. pose and expression weights jointly: point-to-plane data term (model vertices to the
+///      depth by projective lookup, icp::ProjectiveSearch), temporal smoothness and an l1
+///      sparsity prior on the weights, damping, the weights' [0, 1] bounds as the core's box;
+///   4. failure detection: a frame whose data RMSE is far above the recent ones starts again
+///      from the rigid pose with neutral weights, and keeps the better fit.
+/// Identity weights (when the rig has identity shapes) are fitted on the first frames
+/// (calibration) and then held.
+#include <optional>
+#include <vector>
+
+#include "io/camera.hpp"
+#include "io/image.hpp"
+#include "trackers/common/segment.hpp"
+#include "trackers/face/face_model.hpp"
+
+namespace vscan::face {
+
+struct FaceTrackerConfig {
+    trackers::SegmentConfig segment{0.25, 0.2, 2.0, 400};
+    int max_points = 1500;  ///< model vertices in the data term (spread over the face)
+    int rigid_iterations = 6;
+    int full_iterations = 8;
+    double max_distance = 0.02;   ///< correspondence gate, metres
+    double kernel_scale = 0.006;  ///< Tukey scale on the point-to-plane residual, metres
+    double temporal_weight = 1;   ///< relative (see face_tracker.cpp)
+    double sparsity_weight = 1;
+    double damping = 1;
+    double fail_ratio = 3.0;  ///< RMSE over this x the recent median re-initialises
+    /// The first frame's pose: model +z (the face's front) towards the camera, y up.
+    bool facing_camera = true;
+};
+
+struct FaceFrameResult {
+    FaceState state;
+    bool face_found = false;
+    bool reinitialised = false;
+    double rmse_mm = 0;  ///< point-to-plane RMSE of the inlier matches
+    size_t matches = 0;
+    int iterations = 0;
+    double ms = 0;
+};
+
+class FaceTracker {
+  public:
+    FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& config = {});
+
+    /// Tracks one frame (depth in metres). `roi` (x, y, w, h), if given, limits the face to it.
+    FaceFrameResult track(const DepthImage& depth, const Intrinsics& K,
+                          const std::optional<Eigen::Vector4i>& roi = std::nullopt);
+    /// Calibration: while on, identity weights are free (fitted with the pose and expression)
+    /// and each frame's identity is collected; switching it off sets their mean and holds it.
+    void set_calibrating(bool on);
+    [[nodiscard]] const BlendshapeRig& rig() const { return *rig_; }
+    [[nodiscard]] int reinitialisations() const { return reinitialisations_; }
+
+  private:
+    const BlendshapeRig* rig_;
+    FaceTrackerConfig config_;
+    FaceModel model_;
+    std::vector<size_t> rigid_points_;  // indices into the model's points
+    bool have_previous_ = false, calibrating_ = false;
+    FaceState previous_;
+    std::vector<Eigen::VectorXd> identity_samples_;
+    std::vector<double> recent_rmse_;
+    int reinitialisations_ = 0;
+
+    FaceFrameResult solve(const PointMap& points, const PointMap& normals, const Intrinsics& K,
+                          const FaceState& start, bool temporal, int iterations_scale = 1);
+};
+
+}  // namespace vscan::face

@@ -1,0 +1,187 @@
+#include "trackers/face/synth_face.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "io/file_util.hpp"
+#include "io/image_io.hpp"
+#include "io/mesh_io.hpp"
+#include "io/trajectory.hpp"
+#include "raycast/mesh_raycast.hpp"
+
+namespace vscan::face {
+
+std::vector<FaceState> synth_face_motion(const BlendshapeRig& rig, const FaceSynthConfig& config) {
+    std::mt19937 rng(config.seed);
+    std::uniform_real_distribution<double> phase(0, 2 * M_PI), freq(0.1, 0.35), amp(0.5, 1.0);
+    const int K = rig.expressions();
+    std::vector<double> f(static_cast<size_t>(K)), p(static_cast<size_t>(K)),
+        a(static_cast<size_t>(K));
+    for (int k = 0; k < K; ++k)
+        f[size_t(k)] = freq(rng), p[size_t(k)] = phase(rng), a[size_t(k)] = amp(rng);
+    double g[6], q[6];
+    for (int i = 0; i < 6; ++i) g[i] = freq(rng) * 0.8, q[i] = phase(rng);
+    std::vector<FaceState> out;
+    for (int n = 0; n < config.frames; ++n) {
+        const double t = n / config.fps;
+        FaceState s;
+        const double yaw = 0.43 * std::sin(2 * M_PI * g[0] * t + q[0]);
+        const double pitch = 0.2 * std::sin(2 * M_PI * g[1] * t + q[1]);
+        const double roll = 0.1 * std::sin(2 * M_PI * g[2] * t + q[2]);
+        s.pose.linear() = (Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()) *
+                           Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) *
+                           Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()) *
+                           Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))
+                              .matrix();
+        s.pose.translation() =
+            Eigen::Vector3d(0.03 * std::sin(2 * M_PI * g[3] * t + q[3]),
+                            0.02 * std::sin(2 * M_PI * g[4] * t + q[4]),
+                            config.distance + 0.04 * std::sin(2 * M_PI * g[5] * t + q[5]));
+        // Each expression rises above zero a third of its period: a few are active at once.
+        s.weights = Eigen::VectorXd::Zero(K);
+        for (int k = 0; k < K; ++k) {
+            const double w = std::sin(2 * M_PI * f[size_t(k)] * t + p[size_t(k)]) - 0.5;
+            s.weights[k] = std::clamp(a[size_t(k)] * std::max(w, 0.0) / 0.5, 0.0, 1.0);
+        }
+        s.identity = config.identity.size() == rig.identities()
+                         ? config.identity
+                         : Eigen::VectorXd::Zero(rig.identities());
+        out.push_back(s);
+    }
+    return out;
+}
+
+FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state, const Intrinsics& K,
+                           const datasets::NoiseConfig& noise, uint64_t noise_seed) {
+    const TriMesh mesh = face_mesh(rig, state);
+    const raycast::MeshScene scene(mesh);
+    raycast::RenderOptions options;
+    options.cull_back_faces = false;
+    const raycast::MeshRender exact = scene.render(K, Eigen::Isometry3d::Identity(), options);
+    FaceSynthFrame f;
+    f.depth = noise.enabled ? datasets::apply_depth_noise(exact, K, noise, noise_seed, &scene)
+                            : exact.depth;
+    f.color = exact.color;
+    return f;
+}
+
+void write_coefficients_csv(const std::string& path, const CoefficientTrack& track) {
+    std::ostringstream s;
+    s << "timestamp,tx,ty,tz,qx,qy,qz,qw";
+    for (const auto& n : track.names) s << ',' << n;
+    s << '\n';
+    for (size_t i = 0; i < track.states.size(); ++i) {
+        double t[3], q[4];
+        pose_to_tum(track.states[i].pose, t, q);
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "%.6f,%.6f,%.6f,%.6f,%.7f,%.7f,%.7f,%.7f",
+                      track.timestamps[i], t[0], t[1], t[2], q[0], q[1], q[2], q[3]);
+        s << buf;
+        for (int k = 0; k < track.states[i].weights.size(); ++k) {
+            std::snprintf(buf, sizeof buf, ",%.5f", track.states[i].weights[k]);
+            s << buf;
+        }
+        s << '\n';
+    }
+    write_file_atomically(path, s.str());
+}
+
+CoefficientTrack read_coefficients_csv(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw std::runtime_error("cannot open coefficients '" + path + "'");
+    CoefficientTrack t;
+    std::string line;
+    size_t number = 0;
+    bool header = true;
+    while (std::getline(in, line)) {
+        ++number;
+        if (!line.empty() && line.back() == '\r') line.pop_back();
+        if (line.empty()) continue;
+        std::vector<std::string> cells;
+        std::stringstream ss(line);
+        for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+        if (header) {
+            if (cells.size() < 8 || cells[0] != "timestamp")
+                throw std::runtime_error(
+                    path + ":" + std::to_string(number) +
+                    ": expected the header `timestamp,tx,ty,tz,qx,qy,qz,qw,...`");
+            t.names.assign(cells.begin() + 8, cells.end());
+            header = false;
+            continue;
+        }
+        if (cells.size() != 8 + t.names.size())
+            throw std::runtime_error(path + ":" + std::to_string(number) + ": expected " +
+                                     std::to_string(8 + t.names.size()) + " values, found " +
+                                     std::to_string(cells.size()));
+        std::vector<double> v;
+        for (const auto& c : cells) {
+            char* end = nullptr;
+            const double x = std::strtod(c.c_str(), &end);
+            if (end == c.c_str() || *end != '\0' || !std::isfinite(x))
+                throw std::runtime_error(path + ":" + std::to_string(number) + ": `" + c +
+                                         "` is not a number");
+            v.push_back(x);
+        }
+        FaceState s;
+        try {
+            s.pose = pose_from_tum(&v[1], &v[4]);
+        } catch (const std::exception& e) {
+            throw std::runtime_error(path + ":" + std::to_string(number) + ": " + e.what());
+        }
+        s.weights = Eigen::Map<const Eigen::VectorXd>(v.data() + 8, long(t.names.size()));
+        t.timestamps.push_back(v[0]);
+        t.states.push_back(s);
+    }
+    if (header) throw std::runtime_error(path + ": empty coefficients file");
+    return t;
+}
+
+void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
+                         const FaceSynthConfig& config, bool meshes,
+                         const std::function<void(int, int)>& progress) {
+    ensure_writable_directory(directory + "/depth");
+    ensure_writable_directory(directory + "/rgb");
+    if (meshes) ensure_writable_directory(directory + "/gt_mesh");
+    const auto states = synth_face_motion(rig, config);
+    std::ostringstream depth_list, rgb_list;
+    depth_list << "# depth maps\n# file: synthetic face (vscan synth-face)\n# timestamp filename\n";
+    rgb_list << "# color images\n# file: synthetic face (vscan synth-face)\n# timestamp filename\n";
+    Trajectory gt;
+    CoefficientTrack coeffs;
+    coeffs.names = rig.names;
+    for (int n = 0; n < int(states.size()); ++n) {
+        const double stamp = config.start_time + n / config.fps;
+        const FaceSynthFrame f = render_face(rig, states[size_t(n)], config.K, config.noise,
+                                             datasets::frame_seed(config.seed, n));
+        char name[64];
+        std::snprintf(name, sizeof name, "%.6f.png", stamp);
+        Image<uint16_t> raw(f.depth.width, f.depth.height, 0);
+        for (size_t i = 0; i < raw.size(); ++i)
+            raw.data[i] = uint16_t(std::clamp(std::lround(f.depth.data[i] * 5000.0), 0L, 65534L));
+        write_png16(directory + "/depth/" + name, raw);
+        write_rgb_png(directory + "/rgb/" + name, f.color);
+        depth_list << std::fixed << stamp << " depth/" << name << "\n";
+        rgb_list << std::fixed << stamp << " rgb/" << name << "\n";
+        gt.push_back({stamp, states[size_t(n)].pose});
+        coeffs.timestamps.push_back(stamp);
+        coeffs.states.push_back(states[size_t(n)]);
+        if (meshes) {
+            std::snprintf(name, sizeof name, "%.6f.ply", stamp);
+            write_ply(directory + "/gt_mesh/" + name, face_mesh(rig, states[size_t(n)]));
+        }
+        if (progress) progress(n + 1, int(states.size()));
+    }
+    write_file_atomically(directory + "/depth.txt", depth_list.str());
+    write_file_atomically(directory + "/rgb.txt", rgb_list.str());
+    write_trajectory(directory + "/groundtruth.txt", gt);
+    write_coefficients_csv(directory + "/groundtruth_coefficients.csv", coeffs);
+    std::ostringstream cam;
+    cam << config.K.fx << ' ' << config.K.fy << ' ' << config.K.cx << ' ' << config.K.cy << ' '
+        << config.K.width << ' ' << config.K.height << '\n';
+    write_file_atomically(directory + "/camera.txt", cam.str());
+}
+
+}  // namespace vscan::face

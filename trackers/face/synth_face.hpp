@@ -1,0 +1,59 @@
+#pragma once
+/// @brief Synthetic face sequences (a rig posed along a head motion and an expression
+/// trajectory, rendered with Embree, Kinect-like noise) and the face tracker's files
+/// (coefficients.csv).
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "datasets/synth.hpp"
+#include "io/camera.hpp"
+#include "trackers/face/face_model.hpp"
+
+namespace vscan::face {
+
+struct FaceSynthConfig {
+    int frames = 90;
+    uint32_t seed = 1;
+    Intrinsics K = datasets::SynthConfig::default_intrinsics();  ///< 640 x 480, tum-fr1
+    double fps = 30.0;
+    double start_time = 1700000000.0;
+    double distance = 0.65;  ///< metres from the camera to the head's origin
+    datasets::NoiseConfig noise;
+    Eigen::VectorXd identity;  ///< the rendered person's identity weights (empty: neutral)
+};
+
+/// Head poses (yaw up to 25 degrees, pitch 12, roll 6, a few centimetres of motion, facing the
+/// camera) and expression weights (each expression raised now and then, at most a few at once,
+/// in [0, 1]) per frame.
+[[nodiscard]] std::vector<FaceState> synth_face_motion(const BlendshapeRig& rig,
+                                                       const FaceSynthConfig& config);
+
+struct FaceSynthFrame {
+    DepthImage depth;
+    ColorImage color;
+};
+[[nodiscard]] FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state,
+                                         const Intrinsics& K, const datasets::NoiseConfig& noise,
+                                         uint64_t noise_seed);
+
+/// coefficients.csv: `timestamp,tx,ty,tz,qx,qy,qz,qw,<expression names>` (the head pose takes
+/// model coordinates into the camera frame, metres).
+struct CoefficientTrack {
+    std::vector<std::string> names;
+    std::vector<double> timestamps;
+    std::vector<FaceState> states;
+};
+void write_coefficients_csv(const std::string& path, const CoefficientTrack& track);
+/// Throws std::runtime_error naming the file and line of a malformed row.
+[[nodiscard]] CoefficientTrack read_coefficients_csv(const std::string& path);
+
+/// Writes a TUM-layout sequence: depth/, rgb/, depth.txt, rgb.txt, groundtruth.txt (the head
+/// pose per frame, TUM format), groundtruth_coefficients.csv, camera.txt; with `meshes`,
+/// gt_mesh/<stem>.ply per frame.
+void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
+                         const FaceSynthConfig& config, bool meshes,
+                         const std::function<void(int, int)>& progress = {});
+
+}  // namespace vscan::face
