@@ -30,6 +30,8 @@ Command add_articulate_bench_command(CLI::App& app);
 Command add_hand_command(CLI::App& app);
 Command add_synth_hand_command(CLI::App& app);
 Command add_hand_bench_command(CLI::App& app);
+Command add_face_command(CLI::App& app);
+Command add_synth_face_command(CLI::App& app);
 Command add_face_bench_command(CLI::App& app);
 
 }  // namespace vscan::cli

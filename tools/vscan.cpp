@@ -29,7 +29,8 @@ int main(int argc, char** argv) {
         vscan::cli::add_deform_command(app),     vscan::cli::add_deform_bench_command(app),
         vscan::cli::add_articulate_command(app), vscan::cli::add_articulate_bench_command(app),
         vscan::cli::add_hand_command(app),       vscan::cli::add_synth_hand_command(app),
-        vscan::cli::add_hand_bench_command(app), vscan::cli::add_face_bench_command(app),
+        vscan::cli::add_hand_bench_command(app), vscan::cli::add_face_command(app),
+        vscan::cli::add_synth_face_command(app), vscan::cli::add_face_bench_command(app),
     };
     CLI11_PARSE(app, argc, argv);
     try {

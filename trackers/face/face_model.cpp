@@ -4,8 +4,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
+#include <numeric>
 #include <sstream>
 #include <stdexcept>
 
@@ -273,6 +275,28 @@ BlendshapeRig read_blendshape_folder(const std::string& directory, double scale)
         take("idx_to_fitting_verts", rig.face_vertices);
         take("idx_to_rigid_verts", rig.rigid_vertices);
     }
+    if (!rig.face_vertices.empty()) {
+        // Keep the surface the face lies on: the connected pieces of the mesh that hold face
+        // vertices. Separate meshes (ICT's eyeballs, eyelashes, teeth) are dropped: no weight
+        // moves them with the lids and lips, so they would only occlude the skin.
+        std::vector<int> parent(rig.neutral.size());
+        std::iota(parent.begin(), parent.end(), 0);
+        std::function<int(int)> root = [&](int a) {
+            while (parent[size_t(a)] != a)
+                a = parent[size_t(a)] = parent[size_t(parent[size_t(a)])];
+            return a;
+        };
+        for (const auto& t : rig.triangles) {
+            parent[size_t(root(t[1]))] = root(t[0]);
+            parent[size_t(root(t[2]))] = root(t[0]);
+        }
+        std::vector<char> keep(rig.neutral.size(), 0);
+        for (int v : rig.face_vertices) keep[size_t(root(v))] = 1;
+        std::vector<std::array<int, 3>> skin;
+        for (const auto& t : rig.triangles)
+            if (keep[size_t(root(t[0]))]) skin.push_back(t);
+        rig.triangles = std::move(skin);
+    }
     rig.source = directory;
     rig.validate();
     return rig;
@@ -299,11 +323,29 @@ TriMesh face_mesh(const BlendshapeRig& rig, const FaceState& s) {
 // ---------------------------------------------------------------------------------------------
 FaceModel::FaceModel(const BlendshapeRig& rig, std::vector<int> vertices)
     : rig_(&rig), vertices_(std::move(vertices)) {
+    // One block for all expression weights and one for the identity: every vertex depends on
+    // all of them, and few large blocks make the normal equations' updates dense and fast
+    // (58 blocks of 1 cost 4x the time on the ICT model).
     std::vector<int> sizes = {6};
-    for (int k = 0; k < rig.expressions() + rig.identities(); ++k) sizes.push_back(1);
+    if (rig.expressions() > 0) sizes.push_back(rig.expressions());
+    if (rig.identities() > 0) sizes.push_back(rig.identities());
     layout_ = icp::BlockLayout(sizes);
     x_ = Eigen::VectorXd::Zero(rig.expressions());
     y_ = Eigen::VectorXd::Zero(rig.identities());
+    // Area-weighted vertex normals of the neutral.
+    std::vector<Eigen::Vector3d> n(rig.neutral.size(), Eigen::Vector3d::Zero());
+    for (const auto& t : rig.triangles) {
+        const Eigen::Vector3d a = rig.neutral[size_t(t[0])].cast<double>();
+        const Eigen::Vector3d f = (rig.neutral[size_t(t[1])].cast<double>() - a)
+                                      .cross(rig.neutral[size_t(t[2])].cast<double>() - a);
+        for (int c : t) n[size_t(c)] += f;
+    }
+    for (int v : vertices_) {
+        const double len = n[size_t(v)].norm();
+        normals_.push_back(
+            len > 0 ? Eigen::Vector3d(n[size_t(v)] / len)
+                    : Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+    }
     update();
 }
 
@@ -324,8 +366,8 @@ void FaceModel::update() {
 
 void FaceModel::jacobian(size_t i, icp::PointJacobian& J) const {
     const int K = int(x_.size()), I = int(y_.size());
-    J.blocks.resize(size_t(1 + K + I));
-    for (int b = 0; b <= K + I; ++b) J.blocks[size_t(b)] = b;
+    J.blocks.resize(size_t(layout_.blocks()));
+    for (int b = 0; b < layout_.blocks(); ++b) J.blocks[size_t(b)] = b;
     J.J.resize(3, 6 + K + I);
     J.J.block<3, 3>(0, 0) = -icp::skew(current_[i] - t_);
     J.J.block<3, 3>(0, 3).setIdentity();

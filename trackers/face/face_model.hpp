@@ -48,8 +48,10 @@ struct BlendshapeRig {
 /// `generic_neutral_mesh.obj`), identity shapes (`identity*.obj`) and expressions (every other
 /// `.obj`, named by stem), scaled by `scale` (ICT is in centimetres: 0.01). When the folder has
 /// ICT's `vertex_indices.json`, its fitting and rigid vertex sets become face_vertices and
-/// rigid_vertices. Throws std::runtime_error naming the file (and line) of a malformed OBJ or a
-/// file of another vertex count.
+/// rigid_vertices, and only the connected pieces of the mesh that hold face vertices are kept
+/// as triangles (the skin; ICT's separate eyeballs, eyelashes and teeth are dropped). Throws
+/// std::runtime_error naming the file (and line) of a malformed OBJ or a file of another vertex
+/// count.
 [[nodiscard]] BlendshapeRig read_blendshape_folder(const std::string& directory, double scale);
 
 /// The head pose and weights of one frame.
@@ -63,8 +65,8 @@ struct FaceState {
 [[nodiscard]] TriMesh face_mesh(const BlendshapeRig& rig, const FaceState& state);
 
 /// @brief The rig as a core model over a subset of its vertices (the model points): block 0 the
-/// pose (R <- exp(w) R, t added; columns w then t), then one block per expression weight
-/// ([0, 1]) and per identity weight ([-3, 3]).
+/// pose (R <- exp(w) R, t added; columns w then t), then one block of the expression weights
+/// (each in [0, 1]) and one of the identity weights (each in [-3, 3]).
 class FaceModel final : public icp::Model {
   public:
     FaceModel(const BlendshapeRig& rig, std::vector<int> vertices);
@@ -72,6 +74,9 @@ class FaceModel final : public icp::Model {
     [[nodiscard]] const icp::BlockLayout& layout() const override { return layout_; }
     [[nodiscard]] size_t size() const override { return vertices_.size(); }
     [[nodiscard]] Eigen::Vector3d point(size_t i) const override { return current_[i]; }
+    /// The neutral's vertex normal, turned with the head (expressions do not tilt it): enough
+    /// to tell a vertex facing away from the data, such as a lip rolled in.
+    [[nodiscard]] Eigen::Vector3d normal(size_t i) const override { return R_ * normals_[i]; }
     void jacobian(size_t i, icp::PointJacobian& J) const override;
     void retract(const Eigen::VectorXd& dx) override;
     [[nodiscard]] std::vector<double> state() const override;
@@ -102,6 +107,7 @@ class FaceModel final : public icp::Model {
     Eigen::VectorXd x_, y_;
     bool freeze_expressions_ = false, freeze_identity_ = true;
     std::vector<Eigen::Vector3d> local_, current_;  // per model point: model frame, camera frame
+    std::vector<Eigen::Vector3d> normals_;          // per model point: neutral, model frame
     void update();
 };
 

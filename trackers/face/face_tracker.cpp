@@ -73,6 +73,9 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     dc.point_weight = 0.0;
     dc.kernel = icp::RobustKernel{icp::KernelType::Tukey, float(config_.kernel_scale)};
     dc.max_distance = float(config_.max_distance);
+    // A vertex whose normal disagrees with the data's (facing away, a lip rolled in, hidden
+    // behind the nose) is matched to whatever hides it: left out.
+    dc.max_normal_angle_deg = config_.max_normal_angle_deg;
     icp::SolverConfig sc;
     sc.min_residuals = 20;
     sc.tolerance = 1e-4;
@@ -130,16 +133,11 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
     // The face's points and normals (central differences, facing the camera).
     PointMap points(d.width, d.height, invalid_point()),
         normals(d.width, d.height, invalid_point());
-    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-    size_t count = 0;
     for (int v = 0; v < d.height; ++v)
         for (int u = 0; u < d.width; ++u)
             if (mask(u, v)) {
                 points(u, v) = K.backproject(float(u), float(v), d(u, v));
-                centroid += points(u, v).cast<double>();
-                ++count;
             }
-    centroid /= double(count);
     // Differences over +-3 pixels: sensor noise (~1.5 mm at arm's length) on a face's gentle
     // slopes would otherwise tilt the normals by tens of degrees.
     const int h = 3;
@@ -158,16 +156,28 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
             normals(u, v) = n;
         }
     FaceState start = previous_;
+    // The anchor of a first frame: the nose tip, the data point nearest the camera (the mean of
+    // the nearest 0.2 % of the points, so that one noisy pixel does not decide) and the face
+    // vertex farthest along the model's front (+z).
+    Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
     if (!have_previous_) {
-        // The face's front towards the camera, its vertices' centroid on the points' centroid.
-        Eigen::Vector3d c = Eigen::Vector3d::Zero();
-        const auto& verts = model_.vertices();
+        std::vector<std::pair<float, Eigen::Vector3f>> near;
+        for (const auto& p : points.data)
+            if (valid(p)) near.emplace_back(p.z(), p);
+        const size_t k = std::max<size_t>(5, near.size() / 500);
+        std::partial_sort(near.begin(), near.begin() + long(std::min(k, near.size())), near.end(),
+                          [](const auto& a, const auto& b) { return a.first < b.first; });
+        anchor.setZero();
+        for (size_t i = 0; i < std::min(k, near.size()); ++i)
+            anchor += near[i].second.cast<double>();
+        anchor /= double(std::min(k, near.size()));
         const auto shape = rig_->shape(Eigen::VectorXd(), previous_.identity);
-        for (int v : verts) c += shape[size_t(v)].cast<double>();
-        c /= double(verts.size());
+        Eigen::Vector3d tip = shape[size_t(model_.vertices()[0])].cast<double>();
+        for (int v : model_.vertices())
+            if (shape[size_t(v)].z() > tip.z()) tip = shape[size_t(v)].cast<double>();
         start.pose = Eigen::Isometry3d::Identity();
         start.pose.linear() = config_.facing_camera ? facing_camera() : Eigen::Matrix3d::Identity();
-        start.pose.translation() = centroid - start.pose.linear() * c;
+        start.pose.translation() = anchor - start.pose.linear() * tip;
         start.weights = Eigen::VectorXd::Zero(rig_->expressions());
     }
     if (have_previous_) {
@@ -185,10 +195,9 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
                 s.pose.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).matrix() *
                                   Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()).matrix() *
                                   start.pose.linear();
-                // Turned about the points' centroid, which stays where it is.
-                s.pose.translation() = centroid + s.pose.linear() *
-                                                      start.pose.linear().transpose() *
-                                                      (start.pose.translation() - centroid);
+                // Turned about the nose tip, which stays where it is.
+                s.pose.translation() = anchor + s.pose.linear() * start.pose.linear().transpose() *
+                                                    (start.pose.translation() - anchor);
                 FaceFrameResult c = solve(points, normals, K, s, false, 4);
                 if (first || (c.face_found && score(c) < score(r))) r = c;
                 first = false;

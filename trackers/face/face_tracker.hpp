@@ -25,11 +25,12 @@ namespace vscan::face {
 struct FaceTrackerConfig {
     trackers::SegmentConfig segment{0.25, 0.2, 2.0, 400};
     int max_points = 1500;  ///< model vertices in the data term (spread over the face)
-    int rigid_iterations = 6;
-    int full_iterations = 8;
-    double max_distance = 0.02;   ///< correspondence gate, metres
-    double kernel_scale = 0.006;  ///< Tukey scale on the point-to-plane residual, metres
-    double temporal_weight = 1;   ///< relative (see face_tracker.cpp)
+    int rigid_iterations = 4;
+    int full_iterations = 6;
+    double max_distance = 0.02;        ///< correspondence gate, metres
+    double kernel_scale = 0.006;       ///< Tukey scale on the point-to-plane residual, metres
+    double max_normal_angle_deg = 60;  ///< model and data normals further apart: no match
+    double temporal_weight = 1;        ///< relative (see face_tracker.cpp)
     double sparsity_weight = 1;
     double damping = 1;
     double fail_ratio = 3.0;  ///< RMSE over this x the recent median re-initialises
