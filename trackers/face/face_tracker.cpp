@@ -99,9 +99,19 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
                               temporal ? config_.temporal_weight * 6e-8 : 0.0, "temporal");
     icp::L1Prior sparse(ex, config_.sparsity_weight * 1.2e-9, "sparsity");
     icp::DampingTerm damping(config_.damping * 1e-9);
+    // Identity shapes are PCA components at +1 standard deviation: a unit Gaussian on them, a
+    // standard deviation costing as a (0.1 mm)^2 mean residual.
+    std::vector<int> id;
+    for (int j = 0; j < rig_->identities(); ++j) id.push_back(6 + rig_->expressions() + j);
+    icp::GaussianPrior identity_prior(id, Eigen::VectorXd::Zero(int(id.size())),
+                                      Eigen::MatrixXd::Identity(int(id.size()), int(id.size())),
+                                      1e-8, "identity_prior");
     std::vector<icp::Term*> terms = {&data, &sparse, &damping};
     if (temporal) terms.push_back(&smooth);
-    model_.set_frozen(false, !calibrating_);
+    // The identity is free while calibrating, once a first frame has locked the pose.
+    const bool free_identity = calibrating_ && temporal && !id.empty();
+    if (free_identity) terms.push_back(&identity_prior);
+    model_.set_frozen(false, !free_identity);
     sc.max_iterations = config_.full_iterations * iterations_scale;
     const icp::SolverReport rep = icp::minimise(model_, terms, sc);
     r.iterations += rep.iterations;
