@@ -55,6 +55,8 @@ Command add_face_bench_command(CLI::App& app) {
     c->add_option("--rigid-iterations", a->tracker.rigid_iterations)->capture_default_str();
     c->add_option("--full-iterations", a->tracker.full_iterations)->capture_default_str();
     c->add_option("--sparsity", a->tracker.sparsity_weight)->capture_default_str();
+    c->add_option("--kernel", a->tracker.kernel_scale, "Tukey scale, metres")->capture_default_str();
+    c->add_option("--normal-angle", a->tracker.max_normal_angle_deg)->capture_default_str();
     c->add_option("--temporal", a->tracker.temporal_weight)->capture_default_str();
     c->add_option("--json", a->json, "Write the figures as JSON");
     return {

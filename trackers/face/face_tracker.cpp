@@ -87,7 +87,13 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
         sc.max_iterations = config_.rigid_iterations * iterations_scale;
         r.iterations += icp::minimise(model_, {&data, &damping}, sc).iterations;
     }
-    // Joint: pose and expression (and identity while calibrating).
+    // Joint: pose and expression (and identity while calibrating, with a kernel 1.5x as wide:
+    // an unknown identity leaves whole regions of the face millimetres off at first, and a
+    // tight kernel drops the very matches that would move it; measured on ICT, unknown
+    // identity, calibrate 10, two sequences: 7.0 mm face error at 1x, 5.0 mm at 1.5x, 5.2 mm at
+    // 2x, with one sequence at 2 mm and the other at 8 mm).
+    const bool free_identity = calibrating_ && temporal && rig_->identities() > 0;
+    if (free_identity) dc.kernel.scale *= 1.5f;
     icp::PointToTargetTerm data(search, dc, 1.0 / double(model_.size()));
     const std::vector<int> ex = model_.expression_parameters();
     // A weight change of 0.1 between frames costs as a (0.025 mm)^2 mean residual; the l1 prior
@@ -109,7 +115,6 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     std::vector<icp::Term*> terms = {&data, &sparse, &damping};
     if (temporal) terms.push_back(&smooth);
     // The identity is free while calibrating, once a first frame has locked the pose.
-    const bool free_identity = calibrating_ && temporal && !id.empty();
     if (free_identity) terms.push_back(&identity_prior);
     model_.set_frozen(false, !free_identity);
     sc.max_iterations = config_.full_iterations * iterations_scale;

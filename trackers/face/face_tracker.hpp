@@ -28,7 +28,7 @@ struct FaceTrackerConfig {
     int rigid_iterations = 4;
     int full_iterations = 6;
     double max_distance = 0.02;        ///< correspondence gate, metres
-    double kernel_scale = 0.006;       ///< Tukey scale on the point-to-plane residual, metres
+    double kernel_scale = 0.004;       ///< Tukey scale on the point-to-plane residual, metres
     double max_normal_angle_deg = 60;  ///< model and data normals further apart: no match
     double temporal_weight = 1;        ///< relative (see face_tracker.cpp)
     double sparsity_weight = 1;
