@@ -114,14 +114,13 @@ bool ProjectiveSearch::find(const Eigen::Vector3f& query, float max_distance_sq,
         for (int x = cu - radius_; x <= cu + radius_; ++x) {
             if (!points_.inside(x, y)) continue;
             const Eigen::Vector3f& p = points_(x, y);
-            if (!valid(p)) continue;
+            if (!valid(p) || (!normals_.empty() && !valid(normals_(x, y)))) continue;
             const float d2 = (p - query).squaredNorm();
             if (d2 <= best) best = d2, found = y * points_.width + x;
         }
     if (found < 0) return false;
     match.point = points_.data[size_t(found)];
     match.normal = normals_.empty() ? Eigen::Vector3f::Constant(NAN) : normals_.data[size_t(found)];
-    if (!normals_.empty() && !valid(match.normal)) return false;
     match.distance_sq = best;
     match.index = found;
     return true;

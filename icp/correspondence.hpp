@@ -70,7 +70,8 @@ class KdTreeSearch final : public CorrespondenceSearch {
 
 /// @brief Projective lookup in an organised point map (a depth image back-projected, with its
 /// normals): the query is projected with the camera's intrinsics and the closest valid point in
-/// a (2 radius + 1)^2 window around its pixel is the match (KinectFusion's projective data
+/// a (2 radius + 1)^2 window around its pixel is the match (with normals, only pixels that
+/// have one) (KinectFusion's projective data
 /// association, as a search any term can use). O(window) per query, no index to build. The
 /// maps are copied; invalid entries have NaN x (io/image.hpp).
 class ProjectiveSearch final : public CorrespondenceSearch {

@@ -215,19 +215,23 @@ TEST(FaceModel, SolverKeepsWeightsWithinBounds) {
     const BlendshapeRig rig = default_face();
     const int K = rig.expressions(), I = rig.identities();
     const int jaw = index_of(rig.names, "jawOpen");
+    const int brow = index_of(rig.names, "browUp_L");
     const int nose = index_of(rig.identity_names, "nose");
     ASSERT_GE(jaw, 0);
+    ASSERT_GE(brow, 0);
     ASSERT_GE(nose, 0);
-    // Anchors spread over the vertices nothing moves hold the pose; one vertex is pulled along
-    // jawOpen's delta to 3x its full strength, another along the nose identity to 6 standard
-    // deviations.
+    // Anchors spread over the vertices no expression moves hold the pose; one vertex is pulled
+    // along jawOpen's delta to 3x its full strength, one against browUp_L's to -2x, and one along
+    // the nose identity to 6 standard deviations.
     std::vector<int> anchors = unmoved_vertices(rig);
     ASSERT_GE(anchors.size(), 20u);
     std::vector<int> vertices;
     for (size_t k = 0; k < anchors.size(); k += anchors.size() / 12) vertices.push_back(anchors[k]);
     const int chin = most_moved(rig.deltas[size_t(jaw)]);
     const int tip = most_moved(rig.identity_deltas[size_t(nose)]);
+    const int brow_vertex = most_moved(rig.deltas[size_t(brow)]);
     vertices.push_back(chin);
+    vertices.push_back(brow_vertex);
     vertices.push_back(tip);
     FaceModel model(rig, vertices);
     std::mt19937 rng(3);
@@ -237,11 +241,15 @@ TEST(FaceModel, SolverKeepsWeightsWithinBounds) {
     s.identity = uniform(I, -0.5, 0.5, rng);
     model.set(s);
     std::vector<icp::LandmarkTerm::Pair> held, pairs;
-    for (size_t i = 0; i + 2 < model.size(); ++i) held.push_back({i, model.point(i)});
-    const size_t ci = model.size() - 2, ti = model.size() - 1;
+    for (size_t i = 0; i + 3 < model.size(); ++i) held.push_back({i, model.point(i)});
+    const size_t ci = model.size() - 3, bi = model.size() - 2, ti = model.size() - 1;
     pairs.push_back(
         {ci, model.point(ci) +
                  s.pose.linear() * (3.0 * rig.deltas[size_t(jaw)][size_t(chin)]).cast<double>()});
+    pairs.push_back(
+        {bi, model.point(bi) - s.pose.linear() * ((2.0 + s.weights[brow]) *
+                                                  rig.deltas[size_t(brow)][size_t(brow_vertex)])
+                                                     .cast<double>()});
     pairs.push_back(
         {ti, model.point(ti) +
                  s.pose.linear() *
@@ -263,8 +271,9 @@ TEST(FaceModel, SolverKeepsWeightsWithinBounds) {
         EXPECT_GE(r.identity[j], -3.0) << rig.identity_names[size_t(j)];
         EXPECT_LE(r.identity[j], 3.0) << rig.identity_names[size_t(j)];
     }
-    // The pulls drove both to their upper bounds.
+    // The pulls drove the jaw and the nose to their upper bounds, the brow to its lower one.
     EXPECT_NEAR(r.weights[jaw], 1.0, 1e-9);
+    EXPECT_NEAR(r.weights[brow], 0.0, 1e-9);
     EXPECT_NEAR(r.identity[nose], 3.0, 1e-9);
     // The anchors held the pose.
     EXPECT_LT((r.pose.translation() - s.pose.translation()).norm(), 1e-3);
@@ -814,8 +823,11 @@ TEST(ProjectiveSearch, GateAndInvalidPixels) {
     const icp::ProjectiveSearch narrow(m.points, m.normals, m.K, 0);
     EXPECT_FALSE(narrow.find(m.K.backproject(20.0f, 10.0f, 1.0f), 0.05f * 0.05f, match));
     EXPECT_TRUE(narrow.find(m.K.backproject(21.0f, 10.0f, 1.0f), 0.05f * 0.05f, match));
-    // A match without a valid normal is no match.
-    EXPECT_FALSE(search.find(m.K.backproject(40.0f, 30.0f, 1.0f), 0.05f * 0.05f, match));
+    // A pixel without a valid normal is never the match (no match, or a neighbour with one).
+    if (search.find(m.K.backproject(40.0f, 30.0f, 1.0f), 0.05f * 0.05f, match)) {
+        EXPECT_NE(match.index, 30 * m.K.width + 40);
+        EXPECT_TRUE(valid(match.normal));
+    }
     // The gate: a query 3 cm in front of the plane matches within 4 cm, not within 2 cm.
     const Eigen::Vector3f off = m.K.backproject(30.0f, 20.0f, 0.97f);
     EXPECT_TRUE(search.find(off, 0.04f * 0.04f, match));

@@ -26,7 +26,9 @@ JOBS="${JOBS:-2}"
 # that RegisterArticulated.HingedBoxesPartByPart sanitizes; the CLI's bad-input test still runs.
 # HandTracker.CalibratesScale (125 s under ASan, 3 s in release) repeats the per-frame fit that
 # HandTracker.FitsOneFrameFromPerturbedTruth and the short sequence test sanitize.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
+# FaceTracker.IctFaceOneFrame (real model data, 20 s under ASan) runs the tracker code that the
+# built-in face's tracker tests sanitize.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|FaceTracker\.IctFaceOneFrame|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating

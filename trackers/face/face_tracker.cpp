@@ -125,6 +125,7 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     r.matches = tr.inliers;
     r.state = model_.get();
     r.face_found = r.matches >= 20;
+    r.identity_fitted = free_identity;
     return r;
 }
 
@@ -228,7 +229,8 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         ++reinitialisations_;
     }
     if (r.face_found) {
-        if (calibrating_) identity_samples_.push_back(r.state.identity);
+        // Only frames whose identity was fitted count (not the first, which holds it).
+        if (calibrating_ && r.identity_fitted) identity_samples_.push_back(r.state.identity);
         previous_ = r.state;
         have_previous_ = true;
         recent_rmse_.push_back(r.rmse_mm);

@@ -42,7 +42,8 @@ struct FaceFrameResult {
     FaceState state;
     bool face_found = false;
     bool reinitialised = false;
-    double rmse_mm = 0;  ///< point-to-plane RMSE of the inlier matches
+    bool identity_fitted = false;  ///< the identity weights were free (calibrating)
+    double rmse_mm = 0;            ///< point-to-plane RMSE of the inlier matches
     size_t matches = 0;
     int iterations = 0;
     double ms = 0;
