@@ -25,10 +25,13 @@ JOBS="${JOBS:-2}"
 # ASan) and CliArticulate.RegistersHingedBoxesAndWritesEveryOutput (34 s) run the registration
 # that RegisterArticulated.HingedBoxesPartByPart sanitizes; the CLI's bad-input test still runs.
 # HandTracker.CalibratesScale (125 s under ASan, 3 s in release) repeats the per-frame fit that
-# HandTracker.FitsOneFrameFromPerturbedTruth and the short sequence test sanitize.
+# HandTracker.FitsOneFrameFromPerturbedTruth and the short sequence test sanitize; likewise
+# HandTracker.RecoversAfterJump (60 s: the re-initialisation search, which the short sequence's
+# first frame also runs) and CliHand.TracksASyntheticSequenceAndWritesEveryOutput (40 s: the
+# same command as CliHand.RefusesBadInputNamingTheFile, which writes every output too).
 # FaceTracker.IctFaceOneFrame (real model data, 20 s under ASan) runs the tracker code that the
 # built-in face's tracker tests sanitize.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|FaceTracker\.IctFaceOneFrame|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|HandTracker\.RecoversAfterJump|CliHand\.TracksASyntheticSequence|FaceTracker\.IctFaceOneFrame|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
