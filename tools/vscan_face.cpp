@@ -103,7 +103,7 @@ int run_face(const FaceArgs& a) {
         char c1 = 0, c2 = 0, c3 = 0;
         std::istringstream s(a.roi);
         if (!(s >> r[0] >> c1 >> r[1] >> c2 >> r[2] >> c3 >> r[3]) || c1 != ',' || c2 != ',' ||
-            c3 != ',' || r[2] <= 0 || r[3] <= 0)
+            c3 != ',' || r[2] <= 0 || r[3] <= 0 || !(s >> std::ws).eof())
             throw std::runtime_error("--roi '" + a.roi + "': expected x,y,width,height in pixels");
         roi = r;
     }
@@ -181,6 +181,10 @@ int run_face(const FaceArgs& a) {
         }
     }
     progress.break_line();
+    if (tracker.calibrating()) {  // --calibrate covered the whole sequence: hold the mean now
+        tracker.set_calibrating(false);
+        identity = tracker.identity();
+    }
     write_coefficients_csv(a.output + "/coefficients.csv", out);
     if (!out.states.empty())
         write_face_glb(a.output + "/face.glb", rig, identity, out.timestamps, out.states);

@@ -22,14 +22,14 @@ Image<uint8_t> segment_nearest_blob(const DepthImage& depth, const Image<uint8_t
                                         std::to_string(w) + "x" + std::to_string(h));
         for (size_t i = 0; i < depth.size(); ++i)
             if ((*mask).data[i] && usable(depth.data[i])) out.data[i] = 255, ++count;
-        if (count < config.min_pixels) return {};
+        if (count == 0 || count < config.min_pixels) return {};
         return out;
     }
     std::vector<float> z;
     z.reserve(depth.size());
     for (float d : depth.data)
         if (usable(d)) z.push_back(d);
-    if (int(z.size()) < config.min_pixels) return {};
+    if (z.empty() || int(z.size()) < config.min_pixels) return {};
     const size_t k = z.size() / 100;
     std::nth_element(z.begin(), z.begin() + long(k), z.end());
     const float nearest = z[k], far = nearest + float(config.band);

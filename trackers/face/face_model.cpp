@@ -323,6 +323,11 @@ TriMesh face_mesh(const BlendshapeRig& rig, const FaceState& s) {
 // ---------------------------------------------------------------------------------------------
 FaceModel::FaceModel(const BlendshapeRig& rig, std::vector<int> vertices)
     : rig_(&rig), vertices_(std::move(vertices)) {
+    rig.validate();
+    for (int v : vertices_)
+        if (v < 0 || v >= int(rig.neutral.size()))
+            throw std::invalid_argument("face model: vertex " + std::to_string(v) + " of " +
+                                        std::to_string(rig.neutral.size()));
     // One block for all expression weights and one for the identity: every vertex depends on
     // all of them, and few large blocks make the normal equations' updates dense and fast
     // (58 blocks of 1 cost 4x the time on the ICT model).

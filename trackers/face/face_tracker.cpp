@@ -46,8 +46,10 @@ FaceTracker::FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& conf
     for (size_t i = 0; i < v.size(); ++i)
         if (rigid.empty() || std::binary_search(rigid.begin(), rigid.end(), v[i]))
             rigid_points_.push_back(i);
-    if (rigid_points_.size() < 20)
+    if (rigid_points_.size() < 20) {
+        rigid_points_.clear();
         for (size_t i = 0; i < v.size(); ++i) rigid_points_.push_back(i);
+    }
     previous_.weights = Eigen::VectorXd::Zero(rig.expressions());
     previous_.identity = Eigen::VectorXd::Zero(rig.identities());
 }
@@ -180,6 +182,10 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         std::vector<std::pair<float, Eigen::Vector3f>> near;
         for (const auto& p : points.data)
             if (valid(p)) near.emplace_back(p.z(), p);
+        if (near.empty()) {
+            have_previous_ = false;
+            return r;
+        }
         const size_t k = std::max<size_t>(5, near.size() / 500);
         std::partial_sort(near.begin(), near.begin() + long(std::min(k, near.size())), near.end(),
                           [](const auto& a, const auto& b) { return a.first < b.first; });
@@ -224,9 +230,11 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         FaceState neutral = previous_;
         neutral.weights.setZero();
         FaceFrameResult again = solve(points, normals, K, neutral, false);
-        if (again.face_found && again.rmse_mm < r.rmse_mm) r = again;
-        r.reinitialised = true;
-        ++reinitialisations_;
+        if (again.face_found && again.rmse_mm < r.rmse_mm) {
+            r = again;
+            r.reinitialised = true;
+            ++reinitialisations_;
+        }
     }
     if (r.face_found) {
         // Only frames whose identity was fitted count (not the first, which holds it).

@@ -61,6 +61,9 @@ class FaceTracker {
     void set_calibrating(bool on);
     [[nodiscard]] const BlendshapeRig& rig() const { return *rig_; }
     [[nodiscard]] int reinitialisations() const { return reinitialisations_; }
+    [[nodiscard]] bool calibrating() const { return calibrating_; }
+    /// The identity weights held (after calibration) or being fitted.
+    [[nodiscard]] const Eigen::VectorXd& identity() const { return previous_.identity; }
 
   private:
     const BlendshapeRig* rig_;

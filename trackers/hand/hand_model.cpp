@@ -243,6 +243,10 @@ void HandGeometry::validate() const {
     for (const auto& p : primitives) {
         if (p.bone < 0 || p.bone >= int(bones.size()))
             throw std::invalid_argument("hand geometry: primitive on a missing bone");
+        if (p.plate &&
+            !((p.corners[1] - p.corners[0]).cross(p.corners[3] - p.corners[0]).norm() > 1e-12))
+            throw std::invalid_argument(
+                "hand geometry: the palm plate is degenerate (its corners are collinear)");
         if (!(p.ra > 0) || (!p.plate && !(p.rb > 0)))
             throw std::invalid_argument("hand geometry: primitive radius must be positive");
         if (!p.plate && (p.b - p.a).norm() <= std::fabs(p.ra - p.rb))

@@ -91,7 +91,7 @@ void CollisionTerm::linearise(const icp::Model& model, icp::NormalEquations& equ
                               pb = hand.world(c.bone_b, c.local_b);
         const Eigen::Vector3d d = pa - pb;
         const double len = d.norm();
-        if (!(len > 1e-9)) continue;
+        if (!(len > 1e-9) || !(c.radius_sum - len > 0)) continue;  // separated since update()
         const Eigen::Vector3d n = d / len;
         hand.point_jacobian(c.bone_a, pa, Ja);
         hand.point_jacobian(c.bone_b, pb, Jb);

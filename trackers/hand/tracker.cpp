@@ -47,8 +47,8 @@ HandTracker::FrameData HandTracker::prepare(const DepthImage& depth, const Intri
     std::vector<int> pixels;
     for (int i = 0; i < int(f.mask.size()); ++i)
         if (f.mask.data[size_t(i)]) pixels.push_back(i);
-    const size_t stride = std::max<size_t>(
-        1, (pixels.size() + size_t(config_.max_points) - 1) / size_t(config_.max_points));
+    const size_t max_points = size_t(std::max(config_.max_points, 1));
+    const size_t stride = std::max<size_t>(1, (pixels.size() + max_points - 1) / max_points);
     for (size_t k = 0; k < pixels.size(); k += stride) {
         const int u = pixels[k] % depth.width, v = pixels[k] / depth.width;
         f.points.points.push_back(K.backproject(float(u), float(v), depth(u, v)));
