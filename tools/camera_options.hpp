@@ -2,6 +2,9 @@
 /// @brief The camera options that `vscan scan` and `vscan eval --sequence` both take, and the
 /// SequenceOptions they make.
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <optional>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -46,6 +49,23 @@ inline void add_camera_options(CLI::App* c, CameraArgs& a, const std::string& pr
                   prefix + "Depth units per metre (TUM 5000, 7-Scenes 1000)")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
+}
+
+/// The camera of a tracker's sequence: `--intrinsics` when given, else `fx fy cx cy w h` from
+/// SEQ/camera.txt (what `vscan synth-hand` and `vscan synth-face` write). Throws naming the
+/// file or the sequence when neither gives a valid camera.
+inline Intrinsics sequence_intrinsics(const std::string& sequence, const std::string& intrinsics) {
+    if (!intrinsics.empty()) return parse_intrinsics(intrinsics);
+    const std::string path = (std::filesystem::path(sequence) / "camera.txt").string();
+    std::ifstream in(path);
+    if (!in)
+        throw std::runtime_error("no intrinsics for '" + sequence +
+                                 "': give --intrinsics fx,fy,cx,cy,w,h (or put `fx fy cx cy w h` "
+                                 "in its camera.txt)");
+    Intrinsics K;
+    if (!(in >> K.fx >> K.fy >> K.cx >> K.cy >> K.width >> K.height) || !K.is_valid())
+        throw std::runtime_error(path + ":1: expected `fx fy cx cy width height`");
+    return K;
 }
 
 }  // namespace vscan::cli

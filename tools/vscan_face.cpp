@@ -15,6 +15,7 @@
 #include "io/gltf_morph.hpp"
 #include "io/mesh_io.hpp"
 #include "io/sequence.hpp"
+#include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/progress.hpp"
 #include "trackers/face/face_tracker.hpp"
@@ -28,15 +29,6 @@ using namespace vscan::face;
 
 BlendshapeRig load_rig(const std::string& model, double scale) {
     return model.empty() ? default_face() : read_blendshape_folder(model, scale);
-}
-
-std::optional<Intrinsics> camera_file(const std::string& path) {
-    std::ifstream in(path);
-    if (!in) return std::nullopt;
-    Intrinsics K;
-    if (!(in >> K.fx >> K.fy >> K.cx >> K.cy >> K.width >> K.height) || !K.is_valid())
-        throw std::runtime_error(path + ":1: expected `fx fy cx cy width height`");
-    return K;
 }
 
 /// The neutral with the expressions as morph targets, animated by the tracked weights and pose.
@@ -87,16 +79,7 @@ int run_face(const FaceArgs& a) {
     SequenceOptions so;
     so.depth_scale = a.depth_scale;
     so.max_frames = a.max_frames;
-    if (!a.intrinsics.empty()) {
-        so.intrinsics = parse_intrinsics(a.intrinsics);
-    } else if (auto K = camera_file((fs::path(a.sequence) / "camera.txt").string())) {
-        so.intrinsics = *K;
-    } else {
-        throw std::runtime_error(
-            "no intrinsics for '" + a.sequence +
-            "': give --intrinsics fx,fy,cx,cy,w,h (or put `fx fy cx cy w h` in "
-            "its camera.txt)");
-    }
+    so.intrinsics = sequence_intrinsics(a.sequence, a.intrinsics);
     std::optional<Eigen::Vector4i> roi;
     if (!a.roi.empty()) {
         Eigen::Vector4i r;

@@ -19,6 +19,7 @@
 #include "io/mesh_io.hpp"
 #include "io/sequence.hpp"
 #include "raycast/mesh_raycast.hpp"
+#include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/progress.hpp"
 #include "trackers/hand/hand_io.hpp"
@@ -32,16 +33,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace vscan::hand;
-
-/// `fx fy cx cy width height` from SEQ/camera.txt (what synth-hand writes).
-std::optional<Intrinsics> read_camera_file(const std::string& path) {
-    std::ifstream in(path);
-    if (!in) return std::nullopt;
-    Intrinsics K;
-    if (!(in >> K.fx >> K.fy >> K.cx >> K.cy >> K.width >> K.height) || !K.is_valid())
-        throw std::runtime_error(path + ":1: expected `fx fy cx cy width height`");
-    return K;
-}
 
 HandGeometry load_geometry(const std::string& model) {
     return model.empty() ? default_hand() : read_htrack_calibration(model);
@@ -152,15 +143,7 @@ int run_hand(const HandArgs& a) {
     so.depth_scale = a.depth_scale;
     so.first_frame = a.first_frame;
     so.max_frames = a.max_frames;
-    if (!a.intrinsics.empty()) {
-        so.intrinsics = parse_intrinsics(a.intrinsics);
-    } else if (auto K = read_camera_file((fs::path(a.sequence) / "camera.txt").string())) {
-        so.intrinsics = *K;
-    } else {
-        throw std::runtime_error("no intrinsics for '" + a.sequence +
-                                 "': give --intrinsics fx,fy,cx,cy,w,h (or put `fx fy cx cy w h` "
-                                 "in its camera.txt)");
-    }
+    so.intrinsics = sequence_intrinsics(a.sequence, a.intrinsics);
     const HandGeometry geometry = load_geometry(a.model);
     const PosePrior prior =
         a.prior.empty() ? default_pose_prior() : learn_pose_prior(read_postures(a.prior));

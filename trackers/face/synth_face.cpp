@@ -158,10 +158,7 @@ void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
                                              datasets::frame_seed(config.seed, n));
         char name[64];
         std::snprintf(name, sizeof name, "%.6f.png", stamp);
-        Image<uint16_t> raw(f.depth.width, f.depth.height, 0);
-        for (size_t i = 0; i < raw.size(); ++i)
-            raw.data[i] = uint16_t(std::clamp(std::lround(f.depth.data[i] * 5000.0), 0L, 65534L));
-        write_png16(directory + "/depth/" + name, raw);
+        write_png16(directory + "/depth/" + name, depth_to_raw(f.depth, 5000.0));
         write_rgb_png(directory + "/rgb/" + name, f.color);
         depth_list << std::fixed << stamp << " depth/" << name << "\n";
         rgb_list << std::fixed << stamp << " rgb/" << name << "\n";

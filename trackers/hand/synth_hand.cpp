@@ -137,10 +137,7 @@ HandSynthSummary write_hand_sequence(const std::string& directory, const HandGeo
                                              datasets::frame_seed(config.seed, k));
         char name[64];
         std::snprintf(name, sizeof name, "%.6f.png", stamp);
-        Image<uint16_t> raw(f.depth.width, f.depth.height, 0);
-        for (size_t i = 0; i < raw.size(); ++i)
-            raw.data[i] = uint16_t(std::clamp(std::lround(f.depth.data[i] * 5000.0), 0L, 65534L));
-        write_png16(directory + "/depth/" + name, raw);
+        write_png16(directory + "/depth/" + name, depth_to_raw(f.depth, 5000.0));
         write_mask(directory + "/mask/" + name, f.mask);
         list << std::fixed << stamp << " depth/" << name << "\n";
         gt_poses.timestamps.push_back(stamp);
