@@ -12,17 +12,43 @@ namespace vscan::icp {
 namespace {
 
 TEST(Kernels, HandComputedWeights) {
-    // r = 0.5, s = 1: Huber 1; Tukey (1 - 0.25)^2 = 0.5625; Geman-McClure 1 / 1.25^2 = 0.64;
-    // Cauchy 1 / 1.25 = 0.8.
+    // L2: 1 everywhere.
+    EXPECT_FLOAT_EQ((RobustKernel{KernelType::L2, 0.01f}.weight(0.0f)), 1.0f);
+    EXPECT_FLOAT_EQ((RobustKernel{KernelType::L2, 0.01f}.weight(123.0f)), 1.0f);
     EXPECT_FLOAT_EQ((RobustKernel{KernelType::L2, 1.0f}.weight(7.0f)), 1.0f);
+
+    // Huber: 1 up to the scale s (inclusive), s / |r| beyond.
+    const RobustKernel huber{KernelType::Huber, 0.01f};
+    EXPECT_FLOAT_EQ(huber.weight(0.005f), 1.0f);
+    EXPECT_FLOAT_EQ(huber.weight(0.01f), 1.0f);
+    EXPECT_FLOAT_EQ(huber.weight(0.02f), 0.5f);
+    EXPECT_FLOAT_EQ(huber.weight(-0.04f), 0.25f);
+    EXPECT_FLOAT_EQ(RobustKernel::huber_weight(-0.04f, 0.01f), 0.25f);
     EXPECT_FLOAT_EQ((RobustKernel{KernelType::Huber, 1.0f}.weight(0.5f)), 1.0f);
     EXPECT_FLOAT_EQ((RobustKernel{KernelType::Huber, 1.0f}.weight(-4.0f)), 0.25f);
-    EXPECT_FLOAT_EQ((RobustKernel{KernelType::Tukey, 1.0f}.weight(0.5f)), 0.5625f);
-    EXPECT_FLOAT_EQ((RobustKernel{KernelType::Tukey, 1.0f}.weight(1.5f)), 0.0f);
-    EXPECT_FLOAT_EQ((RobustKernel{KernelType::GemanMcClure, 1.0f}.weight(0.5f)), 0.64f);
-    EXPECT_FLOAT_EQ((RobustKernel{KernelType::Cauchy, 1.0f}.weight(0.5f)), 0.8f);
+
+    // Tukey: (1 - (r/s)^2)^2 inside the scale, 0 outside; even in r.
+    const RobustKernel tukey{KernelType::Tukey, 1.0f};
+    EXPECT_FLOAT_EQ(tukey.weight(0.0f), 1.0f);
+    EXPECT_FLOAT_EQ(tukey.weight(0.5f), 0.5625f);  // (1 - 0.25)^2
+    EXPECT_FLOAT_EQ(tukey.weight(-0.5f), 0.5625f);
+    EXPECT_FLOAT_EQ(tukey.weight(1.5f), 0.0f);
     // Scale: Tukey with s = 2 at r = 1 is (1 - 1/4)^2.
     EXPECT_FLOAT_EQ((RobustKernel{KernelType::Tukey, 2.0f}.weight(-1.0f)), 0.5625f);
+
+    // Geman-McClure: 1 / (1 + (r/s)^2)^2.
+    const RobustKernel gm{KernelType::GemanMcClure, 1.0f};
+    EXPECT_FLOAT_EQ(gm.weight(0.0f), 1.0f);
+    EXPECT_FLOAT_EQ(gm.weight(0.5f), 0.64f);       // 1 / 1.25^2
+    EXPECT_FLOAT_EQ(gm.weight(1.0f), 0.25f);       // 1 / (1 + 1)^2
+    EXPECT_FLOAT_EQ(gm.weight(-2.0f), 1.0f / 25);  // 1 / (1 + 4)^2
+
+    // Cauchy: 1 / (1 + (r/s)^2).
+    EXPECT_FLOAT_EQ((RobustKernel{KernelType::Cauchy, 1.0f}.weight(0.5f)), 0.8f);  // 1 / 1.25
+    const RobustKernel cauchy{KernelType::Cauchy, 2.0f};
+    EXPECT_FLOAT_EQ(cauchy.weight(0.0f), 1.0f);
+    EXPECT_FLOAT_EQ(cauchy.weight(2.0f), 0.5f);  // 1 / (1 + 1)
+    EXPECT_FLOAT_EQ(cauchy.weight(1.0f), 0.8f);  // 1 / (1 + 0.25)
 }
 
 TEST(Kernels, TrimmedAndSparseLp) {

@@ -1,25 +1,19 @@
-// Projective point-to-plane ICP against analytic scenes with known poses, and its pieces:
-// robust kernels, the linear system and its reduction, the SE(3) exponential.
+// Projective point-to-plane ICP against analytic scenes with known poses (its pieces: the
+// robust kernels in test_icp_kernels.cpp, the SE(3) exponential in test_icp_se3.cpp, the linear
+// system and its reduction in test_icp_linear_system.cpp).
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstring>
-#include <ctime>
 #include <iostream>
 #include <limits>
 #include <optional>
 #include <random>
-#include <type_traits>
 #include <vector>
 
 #include <tbb/task_arena.h>
-#include <unsupported/Eigen/MatrixFunctions>
 
-#include "icp/kernels.hpp"
-#include "icp/linear_system.hpp"
 #include "icp/projective.hpp"
-#include "icp/se3.hpp"
 
 using namespace vscan;
 using namespace vscan::icp;
@@ -229,166 +223,6 @@ double rotation_error_deg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b
 }
 
 }  // namespace
-
-// ---------------------------------------------------------------------------------------------
-// Kernels
-
-TEST(IcpKernels, WeightsAtHandComputedValues) {
-    const RobustKernel l2{KernelType::L2, 0.01f};
-    EXPECT_FLOAT_EQ(l2.weight(0.0f), 1.0f);
-    EXPECT_FLOAT_EQ(l2.weight(123.0f), 1.0f);
-
-    const RobustKernel huber{KernelType::Huber, 0.01f};
-    EXPECT_FLOAT_EQ(huber.weight(0.005f), 1.0f);
-    EXPECT_FLOAT_EQ(huber.weight(0.01f), 1.0f);
-    EXPECT_FLOAT_EQ(huber.weight(0.02f), 0.5f);
-    EXPECT_FLOAT_EQ(huber.weight(-0.04f), 0.25f);
-    EXPECT_FLOAT_EQ(RobustKernel::huber_weight(-0.04f, 0.01f), 0.25f);
-
-    const RobustKernel tukey{KernelType::Tukey, 1.0f};
-    EXPECT_FLOAT_EQ(tukey.weight(0.0f), 1.0f);
-    EXPECT_FLOAT_EQ(tukey.weight(0.5f), 0.5625f);  // (1 - 0.25)^2
-    EXPECT_FLOAT_EQ(tukey.weight(-0.5f), 0.5625f);
-    EXPECT_FLOAT_EQ(tukey.weight(1.5f), 0.0f);
-
-    const RobustKernel gm{KernelType::GemanMcClure, 1.0f};
-    EXPECT_FLOAT_EQ(gm.weight(0.0f), 1.0f);
-    EXPECT_FLOAT_EQ(gm.weight(1.0f), 0.25f);       // 1 / (1 + 1)^2
-    EXPECT_FLOAT_EQ(gm.weight(-2.0f), 1.0f / 25);  // 1 / (1 + 4)^2
-
-    const RobustKernel cauchy{KernelType::Cauchy, 2.0f};
-    EXPECT_FLOAT_EQ(cauchy.weight(0.0f), 1.0f);
-    EXPECT_FLOAT_EQ(cauchy.weight(2.0f), 0.5f);  // 1 / (1 + 1)
-    EXPECT_FLOAT_EQ(cauchy.weight(1.0f), 0.8f);  // 1 / (1 + 0.25)
-}
-
-// ---------------------------------------------------------------------------------------------
-// SE(3)
-
-TEST(IcpSe3, ExpMatchesAngleAxisAndMatrixExponential) {
-    std::mt19937 rng(3);
-    std::uniform_real_distribution<double> U(-1.0, 1.0);
-    for (double scale : {1.5, 0.3, 1e-3, 1e-5, 1e-9, 0.0}) {
-        for (int k = 0; k < 20; ++k) {
-            Vector6d xi;
-            for (int i = 0; i < 6; ++i) xi[i] = U(rng) * scale;
-            const Eigen::Vector3d w = xi.head<3>();
-            const Eigen::Isometry3d T = exp_se3(xi);
-
-            const Eigen::Matrix3d R_ref =
-                w.norm() > 0 ? Eigen::AngleAxisd(w.norm(), w.normalized()).toRotationMatrix()
-                             : Eigen::Matrix3d::Identity();
-            EXPECT_LT((exp_so3(w) - R_ref).norm(), 1e-14);
-            EXPECT_LT((T.linear() - R_ref).norm(), 1e-14);
-
-            Eigen::Matrix4d X = Eigen::Matrix4d::Zero();  // the twist as a 4x4 matrix
-            X.topLeftCorner<3, 3>() = skew(w);
-            X.topRightCorner<3, 1>() = xi.tail<3>();
-            const Eigen::Matrix4d E = X.exp();
-            EXPECT_LT((T.matrix() - E).norm(), 1e-13) << "scale " << scale;
-        }
-    }
-}
-
-TEST(IcpSe3, ExpAboutPivotRotatesAboutIt) {
-    Vector6d xi;
-    xi << 0.1, -0.2, 0.3, 0.01, 0.02, -0.03;
-    const Eigen::Vector3d c(1.0, -2.0, 3.0);
-    const Eigen::Isometry3d T = exp_se3_about(xi, c);
-    const Eigen::Isometry3d expected =
-        Eigen::Translation3d(c) * exp_se3(xi) * Eigen::Translation3d(-c);
-    EXPECT_LT((T.matrix() - expected.matrix()).norm(), 1e-14);
-    // The pivot moves by the translational part only (to first order, exactly V v).
-    EXPECT_LT((T * c - (c + exp_se3(xi).translation())).norm(), 1e-14);
-}
-
-// ---------------------------------------------------------------------------------------------
-// Linear system
-
-TEST(IcpLinearSystem, AddJoinAndReductionEqualDirectSum) {
-    std::mt19937 rng(5);
-    std::uniform_real_distribution<double> U(-1.0, 1.0);
-    const int rows = 37, per_row = 11;
-    std::vector<Vector6d> J;
-    std::vector<double> r, w;
-    for (int i = 0; i < rows * per_row; ++i) {
-        Vector6d j;
-        for (int k = 0; k < 6; ++k) j[k] = U(rng);
-        J.push_back(j);
-        r.push_back(U(rng));
-        w.push_back(0.5 + 0.5 * U(rng));
-    }
-    // Direct sums.
-    Eigen::Matrix<double, 6, 6> A = Eigen::Matrix<double, 6, 6>::Zero();
-    Vector6d b = Vector6d::Zero();
-    double cost = 0, r2 = 0;
-    for (size_t i = 0; i < J.size(); ++i) {
-        A += w[i] * J[i] * J[i].transpose();
-        b += w[i] * r[i] * J[i];
-        cost += w[i] * r[i] * r[i];
-        r2 += r[i] * r[i];
-    }
-    const auto expect_equal = [&](const LinearSystem6& s, double tol) {
-        EXPECT_EQ(s.count, J.size());
-        EXPECT_LT((s.JtJ - A).norm(), tol);
-        EXPECT_LT((s.Jtr - b).norm(), tol);
-        EXPECT_NEAR(s.cost, cost, tol);
-        EXPECT_NEAR(s.residual_sq, r2, tol);
-        EXPECT_LT((s.JtJ - s.JtJ.transpose()).norm(), 1e-15);
-    };
-
-    // add() on one system, and on two halves joined.
-    LinearSystem6 all, first, second;
-    for (size_t i = 0; i < J.size(); ++i) {
-        all.add(J[i], r[i], w[i]);
-        (i < J.size() / 2 ? first : second).add(J[i], r[i], w[i]);
-    }
-    expect_equal(all, 1e-10);
-    expect_equal(first + second, 1e-10);
-    LinearSystem6 joined = first;
-    joined += second;
-    expect_equal(joined, 1e-10);
-
-    // RowAccumulator (float, chunked: 11 per row exercises the partial flush; 4 per chunk the
-    // full one), flushed per row by reduce_rows.
-    const auto row_fn = [&](auto chunk_tag) {
-        constexpr int kChunk = decltype(chunk_tag)::value;
-        return [&](int row, LinearSystem6& s) {
-            RowAccumulator<6, kChunk> acc;
-            for (int k = 0; k < per_row; ++k) {
-                const size_t i = size_t(row) * per_row + k;
-                float j[6];
-                for (int c = 0; c < 6; ++c) j[c] = float(J[i][c]);
-                acc.add(j, float(r[i]), float(w[i]), s);
-            }
-            acc.flush_into(s);
-        };
-    };
-    expect_equal(reduce_rows<6>(rows, row_fn(std::integral_constant<int, 256>{})), 1e-4);
-    expect_equal(reduce_rows<6>(rows, row_fn(std::integral_constant<int, 4>{}), false), 1e-4);
-
-    // The step solves the normal equations.
-    const Step<6> step = solve(all);
-    ASSERT_TRUE(step.ok);
-    EXPECT_LT((A * step.dx + b).norm(), 1e-10);
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(A);
-    EXPECT_NEAR(step.min_eigenvalue, eig.eigenvalues()(0), 1e-10);
-    EXPECT_NEAR(step.max_eigenvalue, eig.eigenvalues()(5), 1e-10);
-}
-
-TEST(IcpLinearSystem, SingularSystemGivesNoMotionAlongNullDirections) {
-    LinearSystem6 s;  // only x translation observed
-    Vector6d J = Vector6d::Zero();
-    J[3] = 1.0;
-    s.add(J, 0.5, 1.0);
-    s.add(J, 0.3, 1.0);
-    const Step<6> step = solve(s);
-    ASSERT_TRUE(step.ok);
-    EXPECT_NEAR(step.dx[3], -0.4, 1e-15);
-    EXPECT_NEAR(step.dx.norm(), std::abs(step.dx[3]), 1e-15);
-    EXPECT_EQ(step.min_eigenvalue, 0.0);
-    EXPECT_TRUE(std::isinf(step.condition()));
-}
 
 // ---------------------------------------------------------------------------------------------
 // Projective ICP
@@ -627,44 +461,15 @@ TEST(IcpProjective, NoOverlapIsNotConverged) {
     EXPECT_LT(translation_error(res.transform, far), 1e-12);
 }
 
-// Prints ms per iteration at each level (a figure, not a test: nothing is asserted on time):
-// the best of 5 runs of 20 iterations, wall time with the default arena, and CPU time of one
-// thread doing all the work (the per-point cost, less sensitive to a loaded machine).
-TEST(IcpProjective, TimingPerIterationPerLevel) {
+// tolerance 0 runs every iteration it is given, at whichever level they are given.
+TEST(IcpProjective, ZeroToleranceRunsEveryIteration) {
     const Problem p = make_problem(corner_scene(), pose_a(), pose_b(), 0.002);
-    const auto thread_ms = [] {
-        timespec ts{};
-        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-        return double(ts.tv_sec) * 1e3 + double(ts.tv_nsec) * 1e-6;
-    };
-    const auto wall_ms = [] {
-        return std::chrono::duration<double, std::milli>(
-                   std::chrono::steady_clock::now().time_since_epoch())
-            .count();
-    };
     for (int level = 0; level < 3; ++level) {
         ProjectiveIcpConfig config;
         config.iterations = {0, 0, 0};
         config.iterations[size_t(level)] = 20;
-        config.tolerance = 0;  // run all iterations
-        double wall = 1e30, cpu = 1e30;
-        Result r;
-        for (int rep = 0; rep < 5; ++rep) {
-            const double t0 = wall_ms();
-            r = align_projective(p.levels(), p.model(), p.T_source, config);
-            wall = std::min(wall, (wall_ms() - t0) / r.iterations);
-            tbb::task_arena one(1);
-            one.execute([&] {
-                const double c0 = thread_ms();
-                (void)align_projective(p.levels(), p.model(), p.T_source, config);
-                cpu = std::min(cpu, (thread_ms() - c0) / r.iterations);
-            });
-        }
-        std::cout << "level " << level << " (" << p.source[size_t(level)].vertices.width << "x"
-                  << p.source[size_t(level)].vertices.height << ", " << r.inliers
-                  << " inliers): " << wall << " ms/iteration wall ("
-                  << tbb::this_task_arena::max_concurrency() << " threads), " << cpu
-                  << " ms/iteration CPU on 1 thread\n";
-        EXPECT_EQ(r.iterations, 20);
+        config.tolerance = 0;
+        const Result r = align_projective(p.levels(), p.model(), p.T_source, config);
+        EXPECT_EQ(r.iterations, 20) << "level " << level;
     }
 }

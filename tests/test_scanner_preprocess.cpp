@@ -2,8 +2,8 @@
 // a step edge, holes; pyramid sizes and intrinsics; bilateral noise reduction.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
+#include <cstring>
 #include <iostream>
 #include <limits>
 #include <random>
@@ -246,31 +246,34 @@ TEST(ScannerPreprocess, RejectsMismatchedSize) {
                  std::invalid_argument);
 }
 
-// Prints the time of one 640x480 frame (a figure, not a test): best of 5, into a kept pyramid
-// (as a frame loop does) and into a fresh one (allocation and page faults included).
-TEST(ScannerPreprocess, Timing) {
+// A kept pyramid (what a frame loop reuses) gives bit for bit the pyramid of a fresh call, also
+// after it held a different frame and a different filter setting (its timing is measured by
+// vscan_microbench, BM_Preprocess).
+TEST(ScannerPreprocess, KeptPyramidEqualsFreshOne) {
     const Intrinsics K = kinect();
+    DepthImage first = plane_depth(K, Eigen::Vector3d(0, 0, -1), {0, 0, 1.5});
     DepthImage depth = plane_depth(K, Eigen::Vector3d(0.5, -0.3, -1.0).normalized(), {0, 0, 2});
     add_noise(depth, 0.005, 3);
-    const auto ms_since = [](std::chrono::steady_clock::time_point t0) {
-        return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
-            .count();
+    const auto same_bits = [](const auto& a, const auto& b) {
+        return a.width == b.width && a.height == b.height &&
+               std::memcmp(a.data.data(), b.data.data(), a.data.size() * sizeof(a.data[0])) == 0;
     };
+    FramePyramid kept;
+    preprocess(first, K, PreprocessConfig{}, kept);
     for (const int radius : {PreprocessConfig{}.bilateral_radius, 0}) {
         PreprocessConfig config;
         config.bilateral_radius = radius;
-        double kept = 1e30, fresh = 1e30;
-        FramePyramid pyramid;
-        for (int rep = 0; rep < 5; ++rep) {
-            auto t0 = std::chrono::steady_clock::now();
-            preprocess(depth, K, config, pyramid);
-            kept = std::min(kept, ms_since(t0));
-            t0 = std::chrono::steady_clock::now();
-            const FramePyramid p = preprocess(depth, K, config);
-            fresh = std::min(fresh, ms_since(t0));
-            ASSERT_EQ(p.levels.size(), 3u);
+        preprocess(depth, K, config, kept);
+        const FramePyramid fresh = preprocess(depth, K, config);
+        ASSERT_EQ(kept.levels.size(), 3u);
+        ASSERT_EQ(fresh.levels.size(), 3u);
+        for (size_t l = 0; l < 3; ++l) {
+            EXPECT_TRUE(same_bits(kept.levels[l].depth, fresh.levels[l].depth)) << l;
+            EXPECT_TRUE(same_bits(kept.levels[l].vertices, fresh.levels[l].vertices)) << l;
+            EXPECT_TRUE(same_bits(kept.levels[l].normals, fresh.levels[l].normals)) << l;
+            EXPECT_EQ(kept.levels[l].K.fx, fresh.levels[l].K.fx) << l;
         }
-        std::cout << "preprocess 640x480, bilateral radius " << radius << ": " << kept
-                  << " ms into a kept pyramid, " << fresh << " ms into a new one\n";
+        // The filter changed the noisy depth (radius 2) or left it exactly as given (radius 0).
+        EXPECT_EQ(same_bits(fresh.levels[0].depth, depth), radius == 0) << radius;
     }
 }

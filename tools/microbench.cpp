@@ -56,11 +56,15 @@ const Fixture& fixture() {
     return *f;
 }
 
+/// One 640x480 frame into a kept pyramid (as the frame loop does), bilateral radius = the arg
+/// (0: the filter off).
 void BM_Preprocess(benchmark::State& state) {
     const Fixture& f = fixture();
+    scanner::PreprocessConfig config;
+    config.bilateral_radius = int(state.range(0));
     scanner::FramePyramid pyramid;
     for (auto _ : state) {
-        scanner::preprocess(f.frame.depth, f.K, scanner::PreprocessConfig{}, pyramid);
+        scanner::preprocess(f.frame.depth, f.K, config, pyramid);
         benchmark::DoNotOptimize(pyramid.levels.data());
     }
 }
@@ -154,7 +158,7 @@ void BM_MarchingCubes(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_Preprocess)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Preprocess)->Arg(2)->Arg(0)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_IcpIteration)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Integrate)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Raycast)
