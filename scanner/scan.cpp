@@ -2,6 +2,7 @@
 
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include "io/binary.hpp"
 #include "io/file_util.hpp"
 #include "io/trajectory.hpp"
+#include "scanner/config_json.hpp"
 
 namespace vscan::scanner {
 namespace {
@@ -50,8 +52,8 @@ FrameResult frame_from_json(const nlohmann::json& fj) {
     return f;
 }
 
-/// What a checkpoint must agree on with the run that resumes it: the frames and every setting
-/// that changes the result.
+/// What a checkpoint must agree on with the run that resumes it: the frames and the whole
+/// configuration (every setting, as the Scanner uses it).
 nlohmann::json fingerprint(const TumSequence& sequence, const ScanConfig& c) {
     const auto& K = sequence.intrinsics();
     const auto& e = sequence.entries();
@@ -60,18 +62,7 @@ nlohmann::json fingerprint(const TumSequence& sequence, const ScanConfig& c) {
             {"first_stamp", e.empty() ? 0.0 : e.front().depth_timestamp},
             {"last_stamp", e.empty() ? 0.0 : e.back().depth_timestamp},
             {"intrinsics", {K.fx, K.fy, K.cx, K.cy, K.width, K.height}},
-            {"map", map_kind_name(c.map)},
-            {"voxel_size", c.volume.voxel_size},
-            {"truncation", c.volume.truncation},
-            {"max_weight", c.volume.max_weight},
-            {"min_depth", c.volume.min_depth},
-            {"max_depth", c.volume.max_depth},
-            {"weight_falloff", c.volume.weight_falloff},
-            {"color_weight", c.icp.color_weight},
-            {"noise_weighting", c.icp.noise_weighting},
-            {"prediction_level", c.raycast.level},
-            {"recovery", c.recovery.enabled},
-            {"constant_velocity", c.constant_velocity}};
+            {"config", to_json(c)}};
 }
 
 constexpr char kCheckpointMagic[] = "VSCANCKPT1\n";
@@ -112,11 +103,16 @@ nlohmann::json read_checkpoint(const std::string& path, Scanner& scanner,
         r.string(text, "meta");
         const nlohmann::json meta = nlohmann::json::parse(text);
         const nlohmann::json& fp = meta.at("fingerprint");
-        for (const auto& [key, value] : expected.items()) {
-            if (!fp.contains(key) || fp.at(key) != value)
-                throw std::runtime_error("it was made with " + key + " = " +
-                                         (fp.contains(key) ? fp.at(key).dump() : "?") +
-                                         ", this run has " + key + " = " + value.dump());
+        const std::string key = first_difference(expected, fp);
+        if (!key.empty()) {
+            std::string pointer = "/" + key;  // "config.icp.color_weight" as a JSON pointer
+            std::replace(pointer.begin(), pointer.end(), '.', '/');
+            const nlohmann::json::json_pointer ptr(pointer);
+            const auto at = [&](const nlohmann::json& j) {
+                return j.contains(ptr) ? j.at(ptr).dump() : std::string("?");
+            };
+            throw std::runtime_error("it was made with " + key + " = " + at(fp) +
+                                     ", this run has " + key + " = " + at(expected));
         }
         scanner.load_state(is);
         char end[sizeof kCheckpointEnd - 1];
@@ -161,6 +157,7 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     j["color_weight"] = config.icp.color_weight;  // as used: 0 where colour is unregistered
     j["noise_weighting"] = config.icp.noise_weighting;
     j["truncation"] = config.volume.truncation;
+    j["config"] = to_json(config);  // every setting, as the Scanner used it
     j["map"] = {{"backend", s.map_backend}, {"memory_mb", s.map_mb}};
     if (options.max_map_mb > 0) j["map"]["limit_mb"] = options.max_map_mb;
     if (s.growth_stopped_at_frame >= 0)
@@ -233,7 +230,7 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
     };
     double seconds_before = 0;  // of the checkpointed run
     size_t next = 0;            // sequence position of the next frame
-    const nlohmann::json expected = fingerprint(sequence, config);
+    const nlohmann::json expected = fingerprint(sequence, scanner.config());
 
     if (options.resume) {
         const nlohmann::json meta = read_checkpoint(checkpoint_path, scanner, expected);
@@ -361,7 +358,7 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
     s.map_mb = double(stats.memory_bytes) / (1024.0 * 1024.0);
     s.peak_rss_mb = peak_rss_mb();
     write_file_atomically((out / "report.json").string(),
-                          report_json(s, config, sequence, options).dump(2) + "\n");
+                          report_json(s, scanner.config(), sequence, options).dump(2) + "\n");
     // The outputs now hold every frame: a checkpoint would only resume a finished scan.
     if (!s.interrupted) {
         std::error_code ec;

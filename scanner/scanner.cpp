@@ -19,7 +19,7 @@ double ms_since(Clock::time_point t0) {
 }
 
 constexpr uint32_t kStateMagic = 0x53435653;  // "SVCS"
-constexpr uint32_t kStateVersion = 1;
+constexpr uint32_t kStateVersion = 2;         // 2: without the velocity and frame count
 
 void write_pose(binary::Writer& w, const Eigen::Isometry3d& T) {
     w.value(Eigen::Matrix<double, 3, 4>(T.matrix().topRows<3>()));
@@ -39,14 +39,36 @@ double rotation_deg(const Eigen::Isometry3d& T) {
 }  // namespace
 
 Scanner::Scanner(const Intrinsics& K, const ScanConfig& config) : K_(K), config_(config) {
-    // The preprocessing range and the integration range are one setting: the volume's.
-    config_.preprocess.min_depth = config_.volume.min_depth;
-    config_.preprocess.max_depth = config_.volume.max_depth;
-    config_.raycast.min_depth = config_.volume.min_depth;
+    // The depth range is one setting, ScanConfig's: each stage's copy is either left at its
+    // default or set to the same value, and is then overwritten with it.
+    if (!(config_.min_depth > 0.0f && config_.max_depth > config_.min_depth))
+        throw std::invalid_argument("ScanConfig: the depth range [" +
+                                    std::to_string(config_.min_depth) + ", " +
+                                    std::to_string(config_.max_depth) + "] m is empty");
+    const auto one_range = [&](float& copy, float default_value, float value, const char* name) {
+        if (copy != default_value && copy != value)
+            throw std::invalid_argument(std::string("ScanConfig: ") + name + " = " +
+                                        std::to_string(copy) +
+                                        " differs from the scan's depth range; set "
+                                        "ScanConfig::min_depth / max_depth instead");
+        copy = value;
+    };
+    one_range(config_.volume.min_depth, tsdf::VolumeConfig{}.min_depth, config_.min_depth,
+              "volume.min_depth");
+    one_range(config_.volume.max_depth, tsdf::VolumeConfig{}.max_depth, config_.max_depth,
+              "volume.max_depth");
+    one_range(config_.preprocess.min_depth, PreprocessConfig{}.min_depth, config_.min_depth,
+              "preprocess.min_depth");
+    one_range(config_.preprocess.max_depth, PreprocessConfig{}.max_depth, config_.max_depth,
+              "preprocess.max_depth");
+    one_range(config_.surfels.min_depth, SurfelConfig{}.min_depth, config_.min_depth,
+              "surfels.min_depth");
+    one_range(config_.surfels.max_depth, SurfelConfig{}.max_depth, config_.max_depth,
+              "surfels.max_depth");
+    one_range(config_.raycast.min_depth, raycast::RaycastConfig{}.min_depth, config_.min_depth,
+              "raycast.min_depth");
     // The photometric term needs the model's colour; geometry-only tracking does not.
     config_.raycast.compute_color = config_.icp.color_weight > 0;
-    config_.surfels.min_depth = config_.volume.min_depth;
-    config_.surfels.max_depth = config_.volume.max_depth;
     config_.surfels.predict_level = config_.raycast.level;  // --prediction-level: both backends
     if (config_.map == MapKind::kTsdf)
         map_ = std::make_unique<TsdfMap>(config_.volume, config_.raycast);
@@ -123,8 +145,7 @@ FrameResult Scanner::process(const Frame& frame) {
         const icp::ProjectiveModel model{&prediction_.vertices, &prediction_.normals, prediction_.K,
                                          prediction_.T_world_camera,
                                          photometric ? &model_intensity_ : nullptr};
-        const Eigen::Isometry3d T_init = config_.constant_velocity ? T_last_ * velocity_ : T_last_;
-        out.icp = icp::align_projective(levels, model, T_init, config_.icp);
+        out.icp = icp::align_projective(levels, model, T_last_, config_.icp);
         // Motion gates scale with the time since the last tracked frame (lost frames, gaps).
         const double motion_scale = std::max(1.0, (frame.timestamp - t_last_) * config_.gates.fps);
         out.lost_reason = reject_reason(out.icp, T_last_, motion_scale);
@@ -160,16 +181,10 @@ FrameResult Scanner::process(const Frame& frame) {
         has_prediction_ = true;
         out.ms[kRaycast] = ms_since(t0);
 
-        if (frames_seen_ > 0) velocity_ = T_last_.inverse() * T;
         T_last_ = T;
         t_last_ = frame.timestamp;
         trajectory_.push_back({frame.timestamp, T});
-    } else {
-        // A lost frame is neither fused nor trusted as a motion estimate: the next frame is
-        // tracked against the same prediction, from the last good pose with no velocity.
-        velocity_ = Eigen::Isometry3d::Identity();
     }
-    ++frames_seen_;
     return out;
 }
 
@@ -181,8 +196,6 @@ void Scanner::save_state(std::ostream& os) const {
     w.value(uint8_t(has_prediction_));
     write_pose(w, T_last_);
     w.value(t_last_);
-    write_pose(w, velocity_);
-    w.value(int32_t(frames_seen_));
     w.value(uint64_t(trajectory_.size()));
     for (const StampedPose& p : trajectory_) {
         w.value(p.timestamp);
@@ -215,8 +228,6 @@ void Scanner::load_state(std::istream& is) {
     has_prediction_ = r.value<uint8_t>("has_prediction") != 0;
     T_last_ = read_pose(r, "last pose");
     r.value(t_last_, "last time");
-    velocity_ = read_pose(r, "velocity");
-    frames_seen_ = r.value<int32_t>("frames seen");
     const auto n = r.value<uint64_t>("trajectory size");
     if (n > (uint64_t(1) << 32)) r.fail("trajectory size");
     trajectory_.clear();

@@ -24,11 +24,8 @@ struct TrackingGates {
     double max_rmse = 0.015;         ///< metres, point-to-plane
     /// A wrong pose leaves large residuals over little overlap; fast motion (rolling shutter,
     /// blur) leaves large residuals while most of the frame still meets the model. So up to
-    /// max_rmse_wide_overlap is accepted where the inlier ratio is at least wide_overlap_ratio.
-    /// Measured: the synthetic jump's wrong poses 1.9-2.3 cm at ratios 0.22-0.25; fr1_rpy's
-    /// fast rotations, tracked right, 1.5-2.1 cm at 0.41-0.56 (with the photometric term;
-    /// rejecting them at 2 cm lost 13 of 100 frames). The lowest ratio of a right pose on the
-    /// three benchmarks: 0.39 (synthetic, 0.5 cm).
+    /// max_rmse_wide_overlap is accepted where the inlier ratio is at least wide_overlap_ratio
+    /// (the residuals and ratios these bounds separate: docs/SCANNER.md, "Tracking gates").
     double max_rmse_wide_overlap = 0.04;
     double wide_overlap_ratio = 0.35;
     double min_eigenvalue = 1e-6;    ///< of JᵀJ / inliers: below it the geometry is degenerate
@@ -51,33 +48,30 @@ struct RecoveryConfig {
 
 struct ScanConfig {
     MapKind map = MapKind::kTsdf;  ///< the backend the frames are fused into
-    /// The TSDF backend's volume; its depth range is also the preprocessing range and the
-    /// surfel backend's, and the surfel backend fuses its mesh at this voxel size.
-    tsdf::VolumeConfig volume;
-    SurfelConfig surfels;  ///< the surfel backend
+    /// The sensor's depth range, metres: the one setting of every stage that reads depth. The
+    /// Scanner writes it into the volume's, the preprocessing's and the surfel backend's range
+    /// and the raycast's near plane; a ScanConfig that sets one of those copies to another
+    /// value is refused (std::invalid_argument). The raycast's far end (raycast.max_depth) is
+    /// the length of a ray, not a sensor limit: a surface fused from another pose may lie
+    /// beyond max_depth of this one.
+    float min_depth = 0.2f, max_depth = 4.0f;
+    tsdf::VolumeConfig volume;  ///< the TSDF backend; the surfel backend meshes at its voxel size
+    SurfelConfig surfels;       ///< the surfel backend
     PreprocessConfig preprocess;
-    /// Tracking runs at the prediction's resolution (level 1, 320x240) and coarser: the
-    /// full-resolution level would match four source points to each model pixel, at four
-    /// times the cost. Measured against {10, 5, 4} (geometric): RedKitchen 2.30 -> 2.15 cm at
-    /// 21 -> 28 fps, fr1_rpy 5.70 -> 5.69 cm, synthetic 3.4 -> 3.5 mm. The photometric term on
-    /// by default (lambda 15, wherever colour is registered to depth): fr1_rpy 5.69 -> 2.11 cm,
-    /// synthetic 3.5 -> 3.3 mm. Noise weighting at that finest level (docs/BENCHMARKS.md).
-    /// 6 iterations there instead of 10 (the photometric term converges more slowly): 3 ms a
-    /// frame less, fr1_rpy 2.14 cm, synthetic 3.5 mm, RedKitchen unchanged.
+    /// Tracking runs at the prediction's resolution (level 1, 320x240) and coarser: a
+    /// full-resolution level would match four source points to each model pixel, at four times
+    /// the cost, for no gain in accuracy. The photometric term (lambda 15) and the noise
+    /// weighting run at that finest level; 6 iterations there, 4 at the coarse one. The
+    /// measurements behind these defaults: docs/SCANNER.md.
     icp::ProjectiveIcpConfig icp{.iterations = {0, 6, 4},
                                  .color_weight = 15.0f,
                                  .color_max_level = 1,
                                  .noise_weighting = 1.0f,
                                  .noise_max_level = 1};
-    /// Level 1 by default: a quarter of the rays, the same ATE (synthetic 0.9 mm, RedKitchen
-    /// 2.88 vs 2.83 cm, fr1_rpy 8.7 vs 11.4 cm) at a third of the raycast time.
+    /// The prediction at level 1 (a quarter of the rays): tracking runs at that resolution.
     raycast::RaycastConfig raycast{.level = 1};
     TrackingGates gates;
     RecoveryConfig recovery;
-    /// Start ICP from the last pose times the last motion (else from the last pose). Off by
-    /// default: measured on the synthetic default (60 frames) it raised ATE from 0.9 mm to
-    /// 6.6 mm and lost 12 frames; on fr1_rpy it loses frames. See docs/BENCHMARKS.md.
-    bool constant_velocity = false;
 };
 
 /// Stage timings of one frame, milliseconds ("raycast" is the map's prediction: a TSDF
@@ -111,7 +105,7 @@ class Scanner {
     [[nodiscard]] const Trajectory& trajectory() const { return trajectory_; }
     [[nodiscard]] const ScanConfig& config() const { return config_; }
 
-    /// Checkpoints: the tracking state (last pose and time, velocity, the prediction the next
+    /// Checkpoints: the tracking state (last pose and time, the prediction the next
     /// frame is tracked against, the trajectory) followed by the map's (Map::save_state). A
     /// scanner of the same intrinsics and configuration that reads it back with load_state()
     /// processes the following frames exactly as this one would.
@@ -136,8 +130,6 @@ class Scanner {
     Eigen::Isometry3d T_last_ = Eigen::Isometry3d::Identity();  ///< last tracked pose
     double t_last_ = 0;             ///< timestamp of the last tracked frame
     Image<float> model_intensity_;  ///< the prediction's luma, for the photometric term
-    Eigen::Isometry3d velocity_ = Eigen::Isometry3d::Identity();  ///< T_prev⁻¹ T_last
-    int frames_seen_ = 0;
 };
 
 }  // namespace vscan::scanner

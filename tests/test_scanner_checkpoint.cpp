@@ -194,6 +194,19 @@ TEST(ScannerCheckpoint, ResumeRefusesAMissingCorruptOrForeignCheckpoint) {
         EXPECT_NE(what.find("voxel_size"), std::string::npos) << what;
         EXPECT_NE(what.find(ckpt.string()), std::string::npos) << what;
     }
+    // Any other setting too, however deep: the fingerprint holds the whole configuration.
+    other = config;
+    other.preprocess.bilateral_radius = 3;
+    try {
+        (void)scanner::scan_sequence(seq, other, o);
+        FAIL() << "resumed with another bilateral radius";
+    } catch (const std::runtime_error& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("made with config.preprocess.bilateral_radius = 2, this run has "
+                            "config.preprocess.bilateral_radius = 3"),
+                  std::string::npos)
+            << what;
+    }
 
     // Truncated: refused, and the file is named.
     for (size_t keep : {size_t(5), good.size() / 2, good.size() - 3}) {

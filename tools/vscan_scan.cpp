@@ -195,7 +195,7 @@ Command add_scan_command(CLI::App& app) {
     c->add_option("--trunc", a->config.volume.truncation, "TSDF truncation, metres")
         ->capture_default_str()
         ->check(CLI::Range(0.002, 2.0));
-    c->add_option("--max-depth", a->config.volume.max_depth, "Ignore depth beyond, metres")
+    c->add_option("--max-depth", a->config.max_depth, "Ignore depth beyond, metres")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
     c->add_option("--first", a->first, "First frame to use")
