@@ -8,8 +8,8 @@
 #include <string>
 
 #include <tbb/parallel_for.h>
-#include <Eigen/SVD>
 
+#include "icp/kabsch.hpp"
 #include "io/association.hpp"
 #include "raycast/mesh_raycast.hpp"
 
@@ -22,14 +22,6 @@ std::vector<std::pair<size_t, size_t>> match_stamps(const Trajectory& gt, const 
     for (const auto& p : gt) a.push_back(p.timestamp);
     for (const auto& p : est) b.push_back(p.timestamp);
     return associate(a, b, max_difference);
-}
-
-// Projects a 3x3 matrix onto SO(3) (closest rotation in the Frobenius norm).
-Eigen::Matrix3d project_to_rotation(const Eigen::Matrix3d& M) {
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d S = Eigen::Matrix3d::Identity();
-    if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) S(2, 2) = -1;
-    return svd.matrixU() * S * svd.matrixV().transpose();
 }
 
 }  // namespace
@@ -68,21 +60,12 @@ AteResult compute_ate(const Trajectory& gt, const Trajectory& est, double max_di
         data.col(k) = gt[r.matches[k].first].T_world_camera.translation();
         model.col(k) = est[r.matches[k].second].T_world_camera.translation();
     }
-    // Horn (1987) / Umeyama (1991): W = Σ (model_i - m̄)(data_i - d̄)ᵀ, rotation from its SVD
-    // with the determinant fix so the result is a proper rotation, as evaluate_ate.py's align().
-    const Eigen::Vector3d m_mean = model.rowwise().mean(), d_mean = data.rowwise().mean();
-    const Eigen::Matrix3Xd mz = model.colwise() - m_mean, dz = data.colwise() - d_mean;
-    const Eigen::Matrix3d W = mz * dz.transpose();
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(W, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d S = Eigen::Matrix3d::Identity();
-    if (svd.matrixU().determinant() * svd.matrixV().determinant() < 0) S(2, 2) = -1;
-    r.rotation = svd.matrixV() * S * svd.matrixU().transpose();
-    if (with_scale) {
-        const double var = mz.squaredNorm();
-        const Eigen::Vector3d sv = svd.singularValues();
-        r.scale = var > 0 ? (sv(0) + sv(1) + S(2, 2) * sv(2)) / var : 1.0;
-    }
-    r.translation = d_mean - r.scale * r.rotation * m_mean;
+    // Horn (1987) / Umeyama (1991) with the determinant fix so the result is a proper rotation,
+    // as evaluate_ate.py's align().
+    const icp::SimilarityFit fit = icp::fit_similarity(model, data, with_scale);
+    r.rotation = fit.rotation;
+    r.translation = fit.translation;
+    r.scale = fit.scale;
     r.errors.resize(n);
     for (size_t k = 0; k < n; ++k)
         r.errors[k] = (r.scale * r.rotation * model.col(k) + r.translation - data.col(k)).norm();
@@ -146,7 +129,7 @@ Eigen::Isometry3d align_poses(const Trajectory& gt, const Trajectory& est, doubl
     for (const auto& [i, j] : matches)
         R_sum += (gt[i].T_world_camera * est[j].T_world_camera.inverse()).rotation();
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = project_to_rotation(R_sum);
+    T.linear() = icp::closest_rotation(R_sum);
     // With the rotation fixed, the translation minimising Σ |R p_est + t - p_gt|² over the
     // camera centres is the one that makes the aligned centroids coincide.
     Eigen::Vector3d c_gt = Eigen::Vector3d::Zero(), c_est = Eigen::Vector3d::Zero();

@@ -6,8 +6,8 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
-#include <Eigen/SVD>
 
+#include "icp/kabsch.hpp"
 #include "icp/linear_system.hpp"
 #include "icp/residuals.hpp"
 #include "icp/se3.hpp"
@@ -23,19 +23,6 @@ void transform_columns(Matrix3X& X, const Eigen::Isometry3d& T) {
         for (Eigen::Index i = r.begin(); i != r.end(); ++i)
             X.col(i) = T * Eigen::Vector3d(X.col(i));
     });
-}
-
-/// The rigid motion minimising sum |T x_i - u_i|^2 (Kabsch / Umeyama without scale).
-Eigen::Isometry3d fit_rigid(const Matrix3X& X, const Matrix3X& U) {
-    const Eigen::Vector3d cx = X.rowwise().mean(), cu = U.rowwise().mean();
-    const Eigen::Matrix3d S = (U.colwise() - cu) * (X.colwise() - cx).transpose();
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(S, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-    if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;  // no mirror
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = svd.matrixU() * D * svd.matrixV().transpose();
-    T.translation() = cu - T.linear() * cx;
-    return T;
 }
 
 /// One linearised step of min sum (n_i . (T x_i - q_i) - u_i)^2 (point-to-plane inner solve).
@@ -140,7 +127,7 @@ Result sparse_icp(const PointCloud& source, const CorrespondenceSearch& target,
                                        ? Eigen::Vector3d(H.col(k) * (shrink_lp(len, mu, p) / len))
                                        : Eigen::Vector3d::Zero();
                     }
-                    step = fit_rigid(X, Q + Z - C / mu);
+                    step = fit_similarity(X, Q + Z - C / mu).rigid();  // Kabsch
                 }
                 transform_columns(X, step);
                 delta = step * delta;
