@@ -132,10 +132,27 @@ double matches_cost(const DataTermConfig& c, double weight, const std::vector<Ma
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
+void MatchTerm::linearise(const Model& model, NormalEquations& equations) const {
+    linearise_matches(config_, weight_, matches_, model, equations);
+}
+
+double MatchTerm::cost(const Model& model, const Eigen::VectorXd&) const {
+    return matches_cost(config_, weight_, matches_, model);
+}
+
+TermReport MatchTerm::report(const Model& model) const {
+    TermReport r = Term::report(model);
+    r.residuals = matches_.size();
+    r.inliers = inliers_;
+    r.rmse = rmse_;
+    return r;
+}
+
+// ---------------------------------------------------------------------------------------------
 PointToTargetTerm::PointToTargetTerm(const CorrespondenceSearch& target,
                                      const DataTermConfig& config, double weight,
                                      std::vector<size_t> points)
-    : Term(weight), target_(&target), config_(config), points_(std::move(points)) {
+    : MatchTerm(config, weight), target_(&target), points_(std::move(points)) {
     if (config_.plane_weight > 0 && !target.has_normals())
         throw std::invalid_argument("point-to-plane needs target normals");
 }
@@ -175,25 +192,9 @@ void PointToTargetTerm::update(const Model& model) {
     inliers_ = assign_weights(config_, matches_, rmse_);
 }
 
-void PointToTargetTerm::linearise(const Model& model, NormalEquations& equations) const {
-    linearise_matches(config_, weight_, matches_, model, equations);
-}
-
-double PointToTargetTerm::cost(const Model& model, const Eigen::VectorXd&) const {
-    return matches_cost(config_, weight_, matches_, model);
-}
-
-TermReport PointToTargetTerm::report(const Model& model) const {
-    TermReport r = Term::report(model);
-    r.residuals = matches_.size();
-    r.inliers = inliers_;
-    r.rmse = rmse_;
-    return r;
-}
-
 // ---------------------------------------------------------------------------------------------
 TargetToModelTerm::TargetToModelTerm(PointCloud data, const DataTermConfig& config, double weight)
-    : Term(weight), data_(std::move(data)), config_(config) {}
+    : MatchTerm(config, weight), data_(std::move(data)) {}
 
 void TargetToModelTerm::declare(const Model& model, SparsityPattern& pattern) const {
     declare_points(model, pattern);
@@ -263,22 +264,6 @@ void TargetToModelTerm::update_surface(const Model& model) {
         }
     });
     inliers_ = assign_weights(config_, matches_, rmse_);
-}
-
-void TargetToModelTerm::linearise(const Model& model, NormalEquations& equations) const {
-    linearise_matches(config_, weight_, matches_, model, equations);
-}
-
-double TargetToModelTerm::cost(const Model& model, const Eigen::VectorXd&) const {
-    return matches_cost(config_, weight_, matches_, model);
-}
-
-TermReport TargetToModelTerm::report(const Model& model) const {
-    TermReport r = Term::report(model);
-    r.residuals = matches_.size();
-    r.inliers = inliers_;
-    r.rmse = rmse_;
-    return r;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -14,7 +14,8 @@
 ///                           L = Sigma^-1/2)
 ///                           L1Prior: |x_S|_1 (sparse blendshape weights)
 ///
-/// Data terms weight each match by a robust kernel (icp/kernels.hpp) fixed at update().
+/// The data terms (MatchTerm) weight each match by a robust kernel (icp/kernels.hpp) fixed at
+/// update().
 #include <memory>
 #include <vector>
 
@@ -46,8 +47,28 @@ struct MatchState {
     SurfacePoint surface;  ///< or the surface point (Model::has_surface), when its element >= 0
 };
 
+/// @brief What the point-matching terms share: per match the target point, its normal, the
+/// robust weight and the kernel residual (fixed at update()), and from them the rows, the cost
+/// and the report. A derived term finds the matches.
+class MatchTerm : public Term {
+  public:
+    void linearise(const Model& model, NormalEquations& equations) const final;
+    [[nodiscard]] double cost(const Model& model, const Eigen::VectorXd& step) const final;
+    [[nodiscard]] TermReport report(const Model& model) const final;
+    [[nodiscard]] const std::vector<MatchState>& matches() const { return matches_; }
+    [[nodiscard]] DataTermConfig& config() { return config_; }
+
+  protected:
+    MatchTerm(const DataTermConfig& config, double weight) : Term(weight), config_(config) {}
+
+    DataTermConfig config_;
+    std::vector<MatchState> matches_;
+    size_t inliers_ = 0;
+    double rmse_ = 0;
+};
+
 /// @brief Model points to a fixed target (the source-to-target ICP term).
-class PointToTargetTerm final : public Term {
+class PointToTargetTerm final : public MatchTerm {
   public:
     /// `target` must outlive the term; `points` restricts it to those model points (all if empty).
     PointToTargetTerm(const CorrespondenceSearch& target, const DataTermConfig& config,
@@ -55,19 +76,10 @@ class PointToTargetTerm final : public Term {
     [[nodiscard]] std::string name() const override { return "point_to_target"; }
     void declare(const Model& model, SparsityPattern& pattern) const override;
     void update(const Model& model) override;
-    void linearise(const Model& model, NormalEquations& equations) const override;
-    [[nodiscard]] double cost(const Model& model, const Eigen::VectorXd& step) const override;
-    [[nodiscard]] TermReport report(const Model& model) const override;
-    [[nodiscard]] const std::vector<MatchState>& matches() const { return matches_; }
-    [[nodiscard]] DataTermConfig& config() { return config_; }
 
   private:
     const CorrespondenceSearch* target_;
-    DataTermConfig config_;
-    std::vector<size_t> points_;
-    std::vector<MatchState> matches_;  // per entry of points_ (or model point)
-    size_t inliers_ = 0;
-    double rmse_ = 0;
+    std::vector<size_t> points_;  // matches_ holds one entry per point (or model point)
     [[nodiscard]] size_t model_point(size_t k) const { return points_.empty() ? k : points_[k]; }
 };
 
@@ -76,25 +88,16 @@ class PointToTargetTerm final : public Term {
 /// a k-d tree over the model's current points (its vertices) and matches each data point to the
 /// nearest. Rows are those of the matched model or surface point, so the Jacobian is the
 /// model's.
-class TargetToModelTerm final : public Term {
+class TargetToModelTerm final : public MatchTerm {
   public:
     TargetToModelTerm(PointCloud data, const DataTermConfig& config, double weight = 1.0);
     [[nodiscard]] std::string name() const override { return "target_to_model"; }
     void declare(const Model& model, SparsityPattern& pattern) const override;
     void update(const Model& model) override;
-    void linearise(const Model& model, NormalEquations& equations) const override;
-    [[nodiscard]] double cost(const Model& model, const Eigen::VectorXd& step) const override;
-    [[nodiscard]] TermReport report(const Model& model) const override;
-    [[nodiscard]] DataTermConfig& config() { return config_; }
-    [[nodiscard]] const std::vector<MatchState>& matches() const { return matches_; }
 
   private:
     void update_surface(const Model& model);
-    PointCloud data_;
-    DataTermConfig config_;
-    std::vector<MatchState> matches_;  // per data point
-    size_t inliers_ = 0;
-    double rmse_ = 0;
+    PointCloud data_;  // matches_ holds one entry per data point
 };
 
 /// @brief Model point i to a given target point: E = sum |m_i(x) - q_i|^2.
