@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "icp/bilinear.hpp"
+
 namespace vscan::icp {
 
 bool PinholeView::project(const Eigen::Vector3d& p_world, Eigen::Vector2d& uv,
@@ -28,7 +30,7 @@ bool sample_with_gradient(const Image<float>& image, double x, double y, double&
     const double fx = x - x0, fy = y - y0;
     const double a = image(x0, y0), b = image(x1, y0), c = image(x0, y1), d = image(x1, y1);
     if (!std::isfinite(a + b + c + d)) return false;
-    value = (1 - fy) * ((1 - fx) * a + fx * b) + fy * ((1 - fx) * c + fx * d);
+    value = bilinear_blend(a, b, c, d, fx, fy);
     gradient = {(1 - fy) * (b - a) + fy * (d - c), (1 - fx) * (c - a) + fx * (d - b)};
     return true;
 }

@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+#include "icp/bilinear.hpp"
 #include "icp/kernels.hpp"
 #include "icp/linear_system.hpp"
 #include "icp/se3.hpp"
@@ -93,7 +94,7 @@ struct IntensityModel {
         if (u0 < 0 || v0 < 0 || u0 + 1 >= width || v0 + 1 >= height) return false;
         const float a = x - float(u0), b = y - float(v0);
         const Eigen::Vector3f* p = igrad.data() + size_t(v0) * width + u0;
-        out = (p[0] * (1 - a) + p[1] * a) * (1 - b) + (p[width] * (1 - a) + p[width + 1] * a) * b;
+        out = bilinear_blend(p[0], p[1], p[width], p[width + 1], a, b);
         return out.allFinite();
     }
 };

@@ -14,6 +14,7 @@
 #include <tbb/partitioner.h>
 
 #include <Eigen/Geometry>
+#include "icp/intensity.hpp"
 #include "icp/simd.hpp"
 
 namespace vscan::scanner {
@@ -394,7 +395,7 @@ void intensity_pyramid(const ColorImage& color, FramePyramid& pyramid) {
                 float* dst = out.row(v);
                 if (l == 0) {
                     const Rgb8* src = color.row(v);
-                    for (int u = 0; u < out.width; ++u) dst[u] = luma(src[u]);
+                    for (int u = 0; u < out.width; ++u) dst[u] = icp::luma(src[u]);
                 } else {
                     const Image<float>& fine = pyramid.levels[l - 1].intensity;
                     const float* a = fine.row(2 * v);
@@ -418,7 +419,7 @@ void masked_intensity(const ColorImage& color, const PointMap& vertices, Image<f
     tbb::parallel_for(tbb::blocked_range<int>(0, out.height, 16), [&](const auto& rows) {
         for (int v = rows.begin(); v != rows.end(); ++v) {
             for (int u = 0; u < out.width; ++u) {
-                out(u, v) = valid(vertices(u, v)) ? luma(color(u, v))
+                out(u, v) = valid(vertices(u, v)) ? icp::luma(color(u, v))
                                                   : std::numeric_limits<float>::quiet_NaN();
             }
         }

@@ -60,14 +60,9 @@ struct FramePyramid {
 void preprocess(const DepthImage& depth, const Intrinsics& K, const PreprocessConfig& config,
                 FramePyramid& pyramid);
 
-/// @brief Grey level in [0, 1] (Rec. 601 luma: 0.299 R + 0.587 G + 0.114 B) of a colour image.
-[[nodiscard]] inline float luma(const Rgb8& c) {
-    return (0.299f * float(c[0]) + 0.587f * float(c[1]) + 0.114f * float(c[2])) * (1.0f / 255.0f);
-}
-
 /// @brief Fills each level's `intensity` from a colour image registered to the depth: level 0
-/// its luma, level l + 1 the 2x2 block mean of level l (the depth pyramid's geometry). Throws
-/// std::invalid_argument when the colour image's size differs from level 0's.
+/// its luma (icp/intensity.hpp), level l + 1 the 2x2 block mean of level l (the depth pyramid's
+/// geometry). Throws std::invalid_argument when the colour image's size differs from level 0's.
 void intensity_pyramid(const ColorImage& color, FramePyramid& pyramid);
 
 /// @brief Luma of `color` where `vertices` is valid, NaN elsewhere: the model intensity of a
