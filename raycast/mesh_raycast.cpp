@@ -471,39 +471,84 @@ Eigen::Isometry3d auto_viewpoint(const TriMesh& mesh, const Intrinsics& K,
                                  const Eigen::Vector3f& up_world) {
     if (!K.is_valid()) throw std::invalid_argument("auto_viewpoint: invalid intrinsics");
     if (!(up_world.norm() > 0)) throw std::invalid_argument("auto_viewpoint: zero up vector");
-    Eigen::AlignedBox3f box;
+    Eigen::AlignedBox3d box;
     for (const auto vh : mesh.vertices()) {
         const auto& p = mesh.point(vh);
-        box.extend(Vec3(p[0], p[1], p[2]));
+        box.extend(Eigen::Vector3d(p[0], p[1], p[2]));
     }
-    if (box.isEmpty()) box.extend(Vec3::Zero());
-    const Vec3 center = box.center();
-    const float radius = std::max(0.5f * box.diagonal().norm(), 1e-3f);
+    if (box.isEmpty()) box.extend(Eigen::Vector3d::Zero());
+    const double radius = std::max(0.5 * box.diagonal().norm(), 1e-3);
 
-    const Vec3 up = up_world.normalized();
-    Vec3 right = Vec3::UnitX() - Vec3::UnitX().dot(up) * up;
-    if (right.norm() < 0.1f) right = Vec3::UnitY() - Vec3::UnitY().dot(up) * up;
+    // The viewing direction: from the front-upper-right, towards -offset.
+    const Eigen::Vector3d up = up_world.cast<double>().normalized();
+    Eigen::Vector3d right = Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitX().dot(up) * up;
+    if (right.norm() < 0.1)
+        right = Eigen::Vector3d::UnitY() - Eigen::Vector3d::UnitY().dot(up) * up;
     right.normalize();
-    const Vec3 front = right.cross(up);
-    const Vec3 offset = (0.5f * right + 0.45f * up + 1.0f * front).normalized();
+    const Eigen::Vector3d front = right.cross(up);
+    const Eigen::Vector3d offset = (0.5 * right + 0.45 * up + 1.0 * front).normalized();
+    const Eigen::Vector3d z = -offset;
+    const Eigen::Vector3d x = z.cross(up).normalized();
+    const Eigen::Vector3d y = z.cross(x);
 
-    // Distance at which the bounding sphere fits the narrower half field of view.
-    const double half_fov =
-        std::min(std::atan2(0.5 * K.width, K.fx), std::atan2(0.5 * K.height, K.fy));
-    const float distance = float(1.05 * radius / std::sin(half_fov));
-    const Vec3 eye = center + distance * offset;
+    // The vertices in the view's axes about the box centre (a, b across, c along the view).
+    const Eigen::Vector3d center = box.center();
+    std::vector<Eigen::Vector3d> q;
+    q.reserve(mesh.n_vertices());
+    for (const auto vh : mesh.vertices()) {
+        const auto& p = mesh.point(vh);
+        const Eigen::Vector3d d = Eigen::Vector3d(p[0], p[1], p[2]) - center;
+        q.emplace_back(x.dot(d), y.dot(d), z.dot(d));
+    }
+    if (q.empty()) q.emplace_back(Eigen::Vector3d::Zero());
 
-    const Vec3 z = -offset;
-    Vec3 x = z.cross(up);
-    x.normalize();
-    const Vec3 y = z.cross(x);
+    // Frame the vertices, not the bounding sphere: the camera at (sx, sy, -dist) in those axes
+    // sees vertex (a, b, c) at (a - sx, b - sy) / (c + dist) in normalised image coordinates,
+    // which must stay within 95 % of the half field of view on each side (tan_x, tan_y) and in
+    // front of the camera. The distance is the least that fits, then the camera shifts across
+    // to centre the picture, a few times (each shift changes the fit a little). A scan's few
+    // stray fragments would shrink the picture: the fit keeps 99.5 % of the vertices in view
+    // (all of them when there are fewer than 200).
+    const double tan_x = 0.95 * 0.5 * K.width / std::abs(K.fx);
+    const double tan_y = 0.95 * 0.5 * K.height / std::abs(K.fy);
+    const double near = 0.05 * radius;
+    std::vector<double> values(q.size());
+    const auto quantile = [&](double fraction) {                 // of `values`, reordering it
+        const double at = fraction * double(values.size() - 1);  // outward: the extremes of few
+        const size_t k = size_t(fraction < 0.5 ? std::floor(at) : std::ceil(at));
+        std::nth_element(values.begin(), values.begin() + std::ptrdiff_t(k), values.end());
+        return values[k];
+    };
+    double sx = 0, sy = 0;
+    const auto fit_distance = [&] {
+        for (size_t i = 0; i < q.size(); ++i) {
+            const Eigen::Vector3d& v = q[i];
+            values[i] = std::max({near - v.z(), std::abs(v.x() - sx) / tan_x - v.z(),
+                                  std::abs(v.y() - sy) / tan_y - v.z()});
+        }
+        return std::max(0.0, quantile(0.995));
+    };
+    double dist = fit_distance();
+    for (int round = 0; round < 4; ++round) {
+        const auto middle = [&](auto coordinate) {  // of the kept 99.5 %, normalised
+            for (size_t i = 0; i < q.size(); ++i)
+                values[i] = coordinate(q[i]) / std::max(q[i].z() + dist, near);
+            return 0.5 * (quantile(0.0025) + quantile(0.9975));
+        };
+        const double mx = middle([&](const Eigen::Vector3d& v) { return v.x() - sx; });
+        const double my = middle([&](const Eigen::Vector3d& v) { return v.y() - sy; });
+        sx += mx * dist;
+        sy += my * dist;
+        dist = fit_distance();
+    }
+
     Eigen::Matrix3d Rwc;
-    Rwc.col(0) = x.cast<double>();
-    Rwc.col(1) = y.cast<double>();
-    Rwc.col(2) = z.cast<double>();
+    Rwc.col(0) = x;
+    Rwc.col(1) = y;
+    Rwc.col(2) = z;
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
     T.linear() = Rwc;
-    T.translation() = eye.cast<double>();
+    T.translation() = center + sx * x + sy * y - dist * z;
     return T;
 }
 

@@ -82,8 +82,9 @@ class MeshScene {
 ColorImage shade(const MeshRender& render,
                  const Eigen::Vector3f& light_dir_camera = {0.3f, -0.5f, -1.0f});
 
-/// A viewpoint that frames the whole mesh: looks at its bounding-box centre from the
-/// front-upper-right, at a distance that fits the box in the field of view.
+/// A viewpoint that frames the whole mesh: looks from the front-upper-right, placed so that
+/// every vertex is in the picture and the mesh fills it (95 % of the width or the height,
+/// whichever binds; centred).
 /// "Up" is the camera convention's -y (a scan's world is its first camera frame).
 Eigen::Isometry3d auto_viewpoint(const TriMesh& mesh, const Intrinsics& K);
 /// Same with an explicit world up direction (e.g. +z for z-up meshes). Right is world +x

@@ -1,5 +1,6 @@
 // MeshScene (Embree): rendered depth, normals, colours against analytic values; closest-point
 // queries against hand-computed distances and brute force.
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -309,9 +310,22 @@ TEST(MeshRaycast, AutoViewpointFramesTheMesh) {
             EXPECT_GE(v, 0);
             EXPECT_LT(v, K.height);
         }
-        // The camera looks at the box centre; its image "up" (-y) is the world up.
+        // The box fills the picture: its hits span at least 90 % of the width or the height
+        // (the fit is 95 % on the binding axis), centred within a few pixels.
         const auto r = scene.render(K, T);
         EXPECT_GT(r.depth(320, 240), 0.0f);
+        int u0 = K.width, u1 = -1, v0 = K.height, v1 = -1;
+        for (int v = 0; v < K.height; ++v)
+            for (int u = 0; u < K.width; ++u)
+                if (r.depth(u, v) > 0) {
+                    u0 = std::min(u0, u), u1 = std::max(u1, u);
+                    v0 = std::min(v0, v), v1 = std::max(v1, v);
+                }
+        EXPECT_TRUE(u1 - u0 + 1 >= 0.9 * K.width || v1 - v0 + 1 >= 0.9 * K.height)
+            << u0 << ".." << u1 << " x " << v0 << ".." << v1;
+        EXPECT_NEAR(0.5 * (u0 + u1), 0.5 * (K.width - 1), 0.03 * K.width);
+        EXPECT_NEAR(0.5 * (v0 + v1), 0.5 * (K.height - 1), 0.03 * K.height);
+        // Its image "up" (-y) is the world up.
         const Vec3 cam_up_world = -(T.linear() * Eigen::Vector3d::UnitY()).cast<float>();
         EXPECT_GT(cam_up_world.dot(up), 0.5f);
         // And from the front-upper-right: the camera sits above the centre.

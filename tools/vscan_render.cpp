@@ -79,8 +79,8 @@ Command add_render_command(CLI::App& app) {
     c->description(
         "Raycasts the mesh with Embree and writes a PNG: Lambert + ambient shading of the\n"
         "vertex colours (light grey when the mesh has none). Without --pose the camera frames\n"
-        "the whole mesh from the front-upper-right and skips faces seen from behind, so a\n"
-        "closed room shows its inside (--cull / --no-cull override).");
+        "the whole mesh from the front-upper-right, filling the picture, and skips faces seen\n"
+        "from behind, so a closed room shows its inside (--cull / --no-cull override).");
     c->footer(
         "Examples:\n"
         "  vscan render out/mesh.ply -o view.png\n"
