@@ -1,8 +1,6 @@
 #include "io/gltf_morph.hpp"
 
-#include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <stdexcept>
 
@@ -13,13 +11,7 @@ namespace vscan {
 namespace {
 
 using gltf::Builder;
-
-// Vertex data goes into the buffer straight from the caller's vectors.
-static_assert(sizeof(Eigen::Vector3f) == 12 && sizeof(std::array<uint32_t, 3>) == 12);
-
-[[noreturn]] void fail(const std::string& path, const std::string& what) {
-    throw std::invalid_argument("cannot write '" + path + "': " + what);
-}
+using gltf::fail;
 
 std::string str(size_t i) { return std::to_string(i); }
 
@@ -104,12 +96,7 @@ void check(const std::string& path, const MorphMesh& mesh, const MorphAnimation&
     if (K > 0 && T == 0 && animation.translations.empty() && animation.rotations.empty())
         fail(path, "the animation has nothing to animate (no morph targets, no pose)");
     for (size_t k = 0; k < K; ++k) {
-        if (!std::isfinite(animation.times[k]))
-            fail(path, "animation time " + str(k) + " is not finite");
-        // Written as float relative to the first: they must still increase once rounded.
-        if (k > 0 && !(float(animation.times[k] - animation.times[0]) >
-                       float(animation.times[k - 1] - animation.times[0])))
-            fail(path, "animation times must increase (time " + str(k) + ")");
+        gltf::check_time(path, animation.times, k);
         if (animation.weights[k].size() != T)
             fail(path, "animation frame " + str(k) + " has " + str(animation.weights[k].size()) +
                            " weights, the mesh " + str(T) + " morph targets");
@@ -134,117 +121,42 @@ void check(const std::string& path, const MorphMesh& mesh, const MorphAnimation&
         fail(path, "the file would exceed the 4 GiB limit of .glb");
 }
 
-/// A tightly packed VEC3 float accessor of `v`, with the min and max that vertex positions and
-/// position targets must have.
-int vec3s(Builder& b, const std::vector<Eigen::Vector3f>& v, int target) {
-    std::vector<double> lo(3, std::numeric_limits<double>::infinity()), hi(3, -lo[0]);
-    for (const Eigen::Vector3f& p : v)
-        for (int c = 0; c < 3; ++c) {
-            lo[size_t(c)] = std::min(lo[size_t(c)], double(p[c]));
-            hi[size_t(c)] = std::max(hi[size_t(c)], double(p[c]));
-        }
-    const int accessor =
-        b.floats(v.front().data(), 3 * v.size(), TINYGLTF_TYPE_VEC3, v.size(), target);
-    b.model.accessors[size_t(accessor)].minValues = lo;
-    b.model.accessors[size_t(accessor)].maxValues = hi;
-    return accessor;
-}
-
 /// Vertex attributes, indices and morph targets of the single primitive.
 tinygltf::Primitive add_primitive(Builder& b, const MorphMesh& mesh) {
     const size_t n = mesh.positions.size();
     tinygltf::Primitive primitive;
-    primitive.attributes["POSITION"] = vec3s(b, mesh.positions, TINYGLTF_TARGET_ARRAY_BUFFER);
-
-    if (!mesh.normals.empty()) {
-        // The validator rejects non-unit NORMAL; degenerate ones become +z (as write_glb).
-        std::vector<float> normals(3 * n);
-        for (size_t i = 0; i < n; ++i) {
-            Eigen::Vector3d normal = mesh.normals[i].cast<double>();
-            const double len = normal.norm();
-            normal = std::isfinite(len) && len >= 1e-12 ? Eigen::Vector3d(normal / len)
-                                                        : Eigen::Vector3d::UnitZ();
-            for (int c = 0; c < 3; ++c) normals[3 * i + size_t(c)] = float(normal[c]);
-        }
-        primitive.attributes["NORMAL"] =
-            b.floats(normals, TINYGLTF_TYPE_VEC3, n, TINYGLTF_TARGET_ARRAY_BUFFER);
-    }
-
-    if (!mesh.colors.empty()) {
-        // Vertex attribute elements start on 4-byte boundaries: RGB padded to a stride of 4.
-        std::vector<uint8_t> rgbx(4 * n, 0);
-        for (size_t i = 0; i < n; ++i) std::memcpy(&rgbx[4 * i], mesh.colors[i].data(), 3);
-        primitive.attributes["COLOR_0"] =
-            b.accessor(b.view(rgbx.data(), rgbx.size(), TINYGLTF_TARGET_ARRAY_BUFFER, 4),
-                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC3, n, true);
-    }
-
-    if (!mesh.triangles.empty()) {
-        primitive.indices = b.accessor(b.view(mesh.triangles.data(), 12 * mesh.triangles.size(),
-                                              TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
-                                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR,
-                                       3 * mesh.triangles.size());
-        primitive.mode = TINYGLTF_MODE_TRIANGLES;
-    } else {
-        primitive.mode = TINYGLTF_MODE_POINTS;
-    }
-
+    primitive.attributes["POSITION"] = b.positions(mesh.positions.front().data(), n);
+    if (!mesh.normals.empty())
+        primitive.attributes["NORMAL"] = b.normals(mesh.normals.front().data(), n);
+    if (!mesh.colors.empty())
+        primitive.attributes["COLOR_0"] = b.colors(mesh.colors.front().data(), n);
+    b.triangles(primitive, mesh.triangles.data(), 3 * mesh.triangles.size());
     // Dense targets, one view each: the validator wants min and max on POSITION targets.
     for (const auto& target : mesh.targets)
-        primitive.targets.push_back({{"POSITION", vec3s(b, target, TINYGLTF_TARGET_ARRAY_BUFFER)}});
+        primitive.targets.push_back({{"POSITION", b.positions(target.front().data(), n)}});
     return primitive;
 }
 
 void add_animation(Builder& b, const MorphAnimation& animation, size_t T) {
     const size_t K = animation.times.size();
-    std::vector<float> times(K);
-    for (size_t k = 0; k < K; ++k) times[k] = float(animation.times[k] - animation.times[0]);
-    const int input = b.floats(times, TINYGLTF_TYPE_SCALAR, K);
-    b.model.accessors[size_t(input)].minValues = {double(times.front())};
-    b.model.accessors[size_t(input)].maxValues = {double(times.back())};
-
+    const int input = b.key_times(gltf::from_first(animation.times));
     tinygltf::Animation gltf;
     gltf.name = "tracking";
-    auto add_channel = [&](const std::vector<float>& values, int type, size_t count,
-                           const char* what) {
-        tinygltf::AnimationSampler sampler;
-        sampler.input = input;
-        sampler.output = b.floats(values, type, count);
-        sampler.interpolation = "LINEAR";
-        gltf.samplers.push_back(sampler);
-        tinygltf::AnimationChannel channel;
-        channel.sampler = int(gltf.samplers.size()) - 1;
-        channel.target_node = 0;
-        channel.target_path = what;
-        gltf.channels.push_back(channel);
-    };
     if (T > 0) {
         // Frame-major: the T weights of key 0, then those of key 1, ...
         std::vector<float> weights;
         weights.reserve(K * T);
         for (const auto& frame : animation.weights)
             weights.insert(weights.end(), frame.begin(), frame.end());
-        add_channel(weights, TINYGLTF_TYPE_SCALAR, K * T, "weights");
+        b.channel(gltf, input, weights, TINYGLTF_TYPE_SCALAR, K * T, 0, "weights");
     }
-    if (!animation.translations.empty()) {
-        std::vector<float> translations(3 * K);
-        for (size_t k = 0; k < K; ++k)
-            for (int c = 0; c < 3; ++c)
-                translations[3 * k + size_t(c)] = float(animation.translations[k][c]);
-        add_channel(translations, TINYGLTF_TYPE_VEC3, K, "translation");
-    }
+    if (!animation.translations.empty())
+        b.channel(gltf, input, gltf::translation_keys(animation.translations), TINYGLTF_TYPE_VEC3,
+                  K, 0, "translation");
     if (!animation.rotations.empty()) {
-        std::vector<float> rotations(4 * K);
-        Eigen::Quaterniond previous = Eigen::Quaterniond::Identity();
-        for (size_t k = 0; k < K; ++k) {
-            Eigen::Quaterniond q = animation.rotations[k].normalized();
-            // q and -q are the same rotation: keep consecutive keys in one hemisphere so that
-            // the interpolation between them takes the short way in every viewer.
-            if (k > 0 && q.coeffs().dot(previous.coeffs()) < 0) q.coeffs() *= -1.0;
-            previous = q;
-            for (int c = 0; c < 4; ++c) rotations[4 * k + size_t(c)] = float(q.coeffs()[c]);
-        }
-        add_channel(rotations, TINYGLTF_TYPE_VEC4, K, "rotation");
+        const auto rotations =
+            gltf::rotation_keys(K, [&](size_t k) { return animation.rotations[k]; });
+        b.channel(gltf, input, rotations, TINYGLTF_TYPE_VEC4, K, 0, "rotation");
     }
     b.model.animations.push_back(gltf);
 }
@@ -276,10 +188,7 @@ void write_glb_morph(const std::string& path, const MorphMesh& mesh,
     node.name = "mesh";
     node.mesh = 0;
     b.model.nodes.push_back(node);
-    tinygltf::Scene scene;
-    scene.nodes = {0};
-    b.model.scenes.push_back(scene);
-    b.model.defaultScene = 0;
+    b.scene({0});
     b.write(path);
 }
 

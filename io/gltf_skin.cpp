@@ -1,6 +1,5 @@
 #include "io/gltf_skin.hpp"
 
-#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -12,9 +11,8 @@ namespace vscan {
 
 namespace {
 
-[[noreturn]] void fail(const std::string& path, const std::string& what) {
-    throw std::invalid_argument("cannot write '" + path + "': " + what);
-}
+using gltf::Builder;
+using gltf::fail;
 
 bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
 
@@ -25,8 +23,6 @@ Eigen::Quaterniond unit(const Eigen::Quaterniond& q, const std::string& path,
     if (!std::isfinite(norm) || norm < 1e-12) fail(path, what + " is zero or not finite");
     return Eigen::Quaterniond(q.coeffs() / norm);
 }
-
-using gltf::Builder;
 
 /// Checks everything before anything is built, so that a bad input leaves no file behind.
 void check(const std::string& path, const SkinnedMesh& mesh, const SkinAnimation& animation) {
@@ -75,12 +71,7 @@ void check(const std::string& path, const SkinnedMesh& mesh, const SkinAnimation
                        std::to_string(animation.rotations.size()) + " rotation frames and " +
                        std::to_string(animation.root_translations.size()) + " root translations");
     for (size_t k = 0; k < K; ++k) {
-        if (!std::isfinite(animation.times[k]))
-            fail(path, "animation time " + std::to_string(k) + " is not finite");
-        // Written as float relative to the first: they must still increase once rounded.
-        if (k > 0 && !(float(animation.times[k] - animation.times[0]) >
-                       float(animation.times[k - 1] - animation.times[0])))
-            fail(path, "animation times must increase (time " + std::to_string(k) + ")");
+        gltf::check_time(path, animation.times, k);
         if (animation.rotations[k].size() != J)
             fail(path, "animation frame " + std::to_string(k) + " has " +
                            std::to_string(animation.rotations[k].size()) + " rotations, the skin " +
@@ -98,37 +89,10 @@ tinygltf::Primitive add_primitive(Builder& b, const SkinnedMesh& mesh) {
     const size_t n = mesh.positions.size();
     tinygltf::Primitive primitive;
 
-    std::vector<float> positions(3 * n), normals(3 * n);
-    std::vector<double> lo(3, std::numeric_limits<double>::infinity()), hi(3, -lo[0]);
-    for (size_t i = 0; i < n; ++i) {
-        for (int c = 0; c < 3; ++c) {
-            const float p = mesh.positions[i][c];
-            positions[3 * i + size_t(c)] = p;
-            lo[size_t(c)] = std::min(lo[size_t(c)], double(p));
-            hi[size_t(c)] = std::max(hi[size_t(c)], double(p));
-        }
-        // The validator rejects non-unit NORMAL; degenerate ones become +z (as write_glb).
-        Eigen::Vector3d normal = mesh.normals[i].cast<double>();
-        const double len = normal.norm();
-        normal = std::isfinite(len) && len >= 1e-12 ? Eigen::Vector3d(normal / len)
-                                                    : Eigen::Vector3d::UnitZ();
-        for (int c = 0; c < 3; ++c) normals[3 * i + size_t(c)] = float(normal[c]);
-    }
-    const int position = b.floats(positions, TINYGLTF_TYPE_VEC3, n, TINYGLTF_TARGET_ARRAY_BUFFER);
-    b.model.accessors[size_t(position)].minValues = lo;
-    b.model.accessors[size_t(position)].maxValues = hi;
-    primitive.attributes["POSITION"] = position;
-    primitive.attributes["NORMAL"] =
-        b.floats(normals, TINYGLTF_TYPE_VEC3, n, TINYGLTF_TARGET_ARRAY_BUFFER);
-
-    if (!mesh.colors.empty()) {
-        // Vertex attribute elements start on 4-byte boundaries: RGB padded to a stride of 4.
-        std::vector<uint8_t> rgbx(4 * n, 0);
-        for (size_t i = 0; i < n; ++i) std::memcpy(&rgbx[4 * i], mesh.colors[i].data(), 3);
-        primitive.attributes["COLOR_0"] =
-            b.accessor(b.view(rgbx.data(), rgbx.size(), TINYGLTF_TARGET_ARRAY_BUFFER, 4),
-                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC3, n, true);
-    }
+    primitive.attributes["POSITION"] = b.positions(mesh.positions.front().data(), n);
+    primitive.attributes["NORMAL"] = b.normals(mesh.normals.front().data(), n);
+    if (!mesh.colors.empty())
+        primitive.attributes["COLOR_0"] = b.colors(mesh.colors.front().data(), n);
 
     // One joint per vertex with weight 1; the unused slots are joint 0 with weight 0 (the
     // validator warns on a non-zero joint with zero weight).
@@ -150,16 +114,7 @@ tinygltf::Primitive add_primitive(Builder& b, const SkinnedMesh& mesh) {
     primitive.attributes["WEIGHTS_0"] =
         b.floats(weights, TINYGLTF_TYPE_VEC4, n, TINYGLTF_TARGET_ARRAY_BUFFER);
 
-    if (!mesh.triangles.empty()) {
-        static_assert(sizeof(mesh.triangles[0]) == 12);
-        primitive.indices = b.accessor(b.view(mesh.triangles.data(), 12 * mesh.triangles.size(),
-                                              TINYGLTF_TARGET_ELEMENT_ARRAY_BUFFER),
-                                       TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR,
-                                       3 * mesh.triangles.size());
-        primitive.mode = TINYGLTF_MODE_TRIANGLES;
-    } else {
-        primitive.mode = TINYGLTF_MODE_POINTS;
-    }
+    b.triangles(primitive, mesh.triangles.data(), 3 * mesh.triangles.size());
     return primitive;
 }
 
@@ -198,44 +153,16 @@ void add_skin(Builder& b, const std::vector<SkinJoint>& joints) {
 
 void add_animation(Builder& b, const SkinAnimation& animation, size_t J) {
     const size_t K = animation.times.size();
-    std::vector<float> times(K);
-    for (size_t k = 0; k < K; ++k) times[k] = float(animation.times[k] - animation.times[0]);
-    const int input = b.floats(times, TINYGLTF_TYPE_SCALAR, K);
-    b.model.accessors[size_t(input)].minValues = {double(times.front())};
-    b.model.accessors[size_t(input)].maxValues = {double(times.back())};
-
+    const int input = b.key_times(gltf::from_first(animation.times));
     tinygltf::Animation gltf;
     gltf.name = "tracking";
-    auto add_channel = [&](const std::vector<float>& values, int type, int node, const char* what) {
-        tinygltf::AnimationSampler sampler;
-        sampler.input = input;
-        sampler.output = b.floats(values, type, K);
-        sampler.interpolation = "LINEAR";
-        gltf.samplers.push_back(sampler);
-        tinygltf::AnimationChannel channel;
-        channel.sampler = int(gltf.samplers.size()) - 1;
-        channel.target_node = node;
-        channel.target_path = what;
-        gltf.channels.push_back(channel);
-    };
     for (size_t j = 0; j < J; ++j) {
-        std::vector<float> rotations(4 * K);
-        Eigen::Quaterniond previous = Eigen::Quaterniond::Identity();
-        for (size_t k = 0; k < K; ++k) {
-            Eigen::Quaterniond q = animation.rotations[k][j].normalized();
-            // q and -q are the same rotation: keep consecutive keys in one hemisphere so that
-            // the interpolation between them takes the short way in every viewer.
-            if (k > 0 && q.coeffs().dot(previous.coeffs()) < 0) q.coeffs() *= -1.0;
-            previous = q;
-            for (int c = 0; c < 4; ++c) rotations[4 * k + size_t(c)] = float(q.coeffs()[c]);
-        }
-        add_channel(rotations, TINYGLTF_TYPE_VEC4, int(j), "rotation");
+        const auto rotations =
+            gltf::rotation_keys(K, [&](size_t k) { return animation.rotations[k][j]; });
+        b.channel(gltf, input, rotations, TINYGLTF_TYPE_VEC4, K, int(j), "rotation");
     }
-    std::vector<float> translations(3 * K);
-    for (size_t k = 0; k < K; ++k)
-        for (int c = 0; c < 3; ++c)
-            translations[3 * k + size_t(c)] = float(animation.root_translations[k][c]);
-    add_channel(translations, TINYGLTF_TYPE_VEC3, 0, "translation");
+    b.channel(gltf, input, gltf::translation_keys(animation.root_translations), TINYGLTF_TYPE_VEC3,
+              K, 0, "translation");
     b.model.animations.push_back(gltf);
 }
 
@@ -260,10 +187,7 @@ void write_glb_skinned(const std::string& path, const SkinnedMesh& mesh,
     node.mesh = 0;
     node.skin = 0;
     b.model.nodes.push_back(node);
-    tinygltf::Scene scene;
-    scene.nodes = {int(J), 0};
-    b.model.scenes.push_back(scene);
-    b.model.defaultScene = 0;
+    b.scene({int(J), 0});
     b.write(path);
 }
 

@@ -1,17 +1,9 @@
 #pragma once
 /// @brief The triangle mesh type shared by marching cubes, the writers and the renderer.
-// OpenMesh's PropertyT<T>::push_back() value-initialises a VectorT whose default constructor
-// leaves it uninitialised, and GCC 12 reports that at every add_vertex() (-Wmaybe-uninitialized)
-// of every file using the mesh. The warning belongs to OpenMesh, so it is silenced for its
-// headers only (the pragma state at the template's definition is what GCC consults).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
+#include "io/openmesh_warnings.hpp"
+VSCAN_OPENMESH_BEGIN
 #include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic pop
-#endif
+VSCAN_OPENMESH_END
 
 namespace vscan {
 
