@@ -50,15 +50,7 @@ struct NumberedEntry {
 
 std::vector<NumberedEntry> parse_numbered_associations(std::istream& in, const std::string& file) {
     std::vector<NumberedEntry> entries;
-    std::string line;
-    for (size_t number = 1; std::getline(in, line); ++number) {
-        const auto tokens = io_detail::split_whitespace(line);
-        if (io_detail::is_comment_or_blank(tokens)) continue;
-        if (tokens.size() != 4) {
-            throw io_detail::parse_error(file, number,
-                                         "expected 't_rgb rgb_file t_depth depth_file', got " +
-                                             std::to_string(tokens.size()) + " fields");
-        }
+    const auto entry = [&](const std::vector<std::string_view>& tokens, size_t number) {
         FrameEntry e;
         e.rgb_timestamp = parse_stamp(file, number, tokens[0]);
         e.rgb_path = std::string(tokens[1]);
@@ -69,8 +61,8 @@ std::vector<NumberedEntry> parse_numbered_associations(std::istream& in, const s
             std::swap(e.rgb_timestamp, e.depth_timestamp);
         }
         entries.push_back({std::move(e), number});
-    }
-    if (in.bad()) throw std::runtime_error("error while reading '" + file + "'");
+    };
+    io_detail::for_each_record(in, file, 4, "'t_rgb rgb_file t_depth depth_file'", entry);
     return entries;
 }
 
@@ -169,18 +161,10 @@ std::string file_list_text(const char* title,
 
 std::vector<StampedFile> parse_file_list(std::istream& in, const std::string& name) {
     std::vector<StampedFile> list;
-    std::string line;
-    for (size_t number = 1; std::getline(in, line); ++number) {
-        const auto tokens = io_detail::split_whitespace(line);
-        if (io_detail::is_comment_or_blank(tokens)) continue;
-        if (tokens.size() != 2) {
-            throw io_detail::parse_error(
-                name, number,
-                "expected 'timestamp filename', got " + std::to_string(tokens.size()) + " fields");
-        }
+    const auto entry = [&](const std::vector<std::string_view>& tokens, size_t number) {
         list.push_back({parse_stamp(name, number, tokens[0]), std::string(tokens[1]), number});
-    }
-    if (in.bad()) throw std::runtime_error("error while reading '" + name + "'");
+    };
+    io_detail::for_each_record(in, name, 2, "'timestamp filename'", entry);
     return list;
 }
 

@@ -4,6 +4,7 @@
 #include <charconv>
 #include <cmath>
 #include <fstream>
+#include <istream>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -44,6 +45,25 @@ inline bool is_comment_or_blank(const std::vector<std::string_view>& tokens) {
 inline std::runtime_error parse_error(const std::string& path, size_t line,
                                       const std::string& message) {
     return std::runtime_error(path + ":" + std::to_string(line) + ": " + message);
+}
+
+/// Reads `in` line by line and calls record(tokens, line number) for each line that carries
+/// data; such a line must have `fields` tokens ("expected <shape>, got N fields" otherwise).
+/// Throws naming `name` when the stream fails.
+template <class Record>
+void for_each_record(std::istream& in, const std::string& name, size_t fields,
+                     const std::string& shape, Record&& record) {
+    std::string line;
+    for (size_t number = 1; std::getline(in, line); ++number) {
+        const auto tokens = split_whitespace(line);
+        if (is_comment_or_blank(tokens)) continue;
+        if (tokens.size() != fields)
+            throw parse_error(
+                name, number,
+                "expected " + shape + ", got " + std::to_string(tokens.size()) + " fields");
+        record(tokens, number);
+    }
+    if (in.bad()) throw std::runtime_error("error while reading '" + name + "'");
 }
 
 inline std::ifstream open_for_reading(const std::string& path, const char* what) {

@@ -51,15 +51,7 @@ Trajectory read_trajectory(const std::string& path) {
 Trajectory read_trajectory(std::istream& in, const std::string& path) {
     using namespace io_detail;
     Trajectory trajectory;
-    std::string line;
-    for (size_t number = 1; std::getline(in, line); ++number) {
-        const auto tokens = split_whitespace(line);
-        if (is_comment_or_blank(tokens)) continue;
-        if (tokens.size() != 8) {
-            throw parse_error(path, number,
-                              "expected 'timestamp tx ty tz qx qy qz qw' (8 numbers), got " +
-                                  std::to_string(tokens.size()) + " fields");
-        }
+    const auto record = [&](const std::vector<std::string_view>& tokens, size_t number) {
         double v[8];
         for (int i = 0; i < 8; ++i) {
             const auto value = parse_double(tokens[i]);
@@ -80,8 +72,8 @@ Trajectory read_trajectory(std::istream& in, const std::string& path) {
             throw parse_error(path, number, e.what());
         }
         trajectory.push_back(pose);
-    }
-    if (in.bad()) throw std::runtime_error("error while reading '" + path + "'");
+    };
+    for_each_record(in, path, 8, "'timestamp tx ty tz qx qy qz qw' (8 numbers)", record);
     std::stable_sort(
         trajectory.begin(), trajectory.end(),
         [](const StampedPose& a, const StampedPose& b) { return a.timestamp < b.timestamp; });
