@@ -23,7 +23,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int kFrames = 40;
+/// The frames scanned, and where the scans are checkpointed, interrupted and crashed: all of the
+/// 40-frame sequence, or its first 16 in the sanitizer's short run (tests/synth_cache.hpp).
+struct Plan {
+    int frames, checkpoint_every, interrupt_at, crash_every, crash_at;
+};
+const Plan kPlan = test_util::short_run() ? Plan{16, 4, 10, 6, 9} : Plan{40, 10, 25, 15, 22};
+const int kFrames = kPlan.frames;
 
 Intrinsics small_camera() {
     Intrinsics K = datasets::SynthConfig::default_intrinsics().level(1);  // 320 x 240
@@ -33,7 +39,7 @@ Intrinsics small_camera() {
 /// A 40-frame synthetic sequence at 320 x 240 (generated once, tests/synth_cache.hpp).
 fs::path sequence_dir() {
     datasets::SynthConfig config;
-    config.frames = kFrames;
+    config.frames = 40;
     config.seed = 3;
     config.K = small_camera();
     return test_util::cached_synthetic_sequence("synth_checkpoint_40", config);
@@ -42,6 +48,7 @@ fs::path sequence_dir() {
 TumSequence sequence() {
     SequenceOptions so;
     so.intrinsics = small_camera();
+    so.max_frames = kFrames;
     return TumSequence(sequence_dir().string(), so);
 }
 
@@ -85,18 +92,19 @@ TEST(ScannerCheckpoint, ResumeAfterInterruptionGivesTheUninterruptedTrajectory) 
 
     const fs::path out = tmp.path / "resumed";
     auto o = options(out);
-    o.checkpoint_every = 10;
-    const auto first = interrupted_scan(seq, config, o, 25);
+    o.checkpoint_every = kPlan.checkpoint_every;
+    const auto first = interrupted_scan(seq, config, o, size_t(kPlan.interrupt_at));
     EXPECT_TRUE(first.interrupted);
-    EXPECT_EQ(first.per_frame.size(), 25u);
-    EXPECT_EQ(first.checkpoints_written, 3u);  // after frames 10 and 20, and the interruption
+    EXPECT_EQ(first.per_frame.size(), size_t(kPlan.interrupt_at));
+    // After frames 10 and 20 (4 and 8), and at the interruption.
+    EXPECT_EQ(first.checkpoints_written, 3u);
     ASSERT_TRUE(fs::exists(out / scanner::kCheckpointFile));
     EXPECT_TRUE(read_report(out).at("interrupted").get<bool>());
 
     o.resume = true;
     const auto second = scanner::scan_sequence(seq, config, o);
     EXPECT_FALSE(second.interrupted);
-    EXPECT_EQ(second.resumed_at, 25u);
+    EXPECT_EQ(second.resumed_at, size_t(kPlan.interrupt_at));
     EXPECT_EQ(second.per_frame.size(), size_t(kFrames));
     EXPECT_EQ(second.frames_tracked, full.frames_tracked);
     // Deterministic: the same poses to the last written digit, and the same map.
@@ -107,7 +115,7 @@ TEST(ScannerCheckpoint, ResumeAfterInterruptionGivesTheUninterruptedTrajectory) 
     // A completed scan leaves no checkpoint behind; its report covers every frame.
     EXPECT_FALSE(fs::exists(out / scanner::kCheckpointFile));
     const auto report = read_report(out);
-    EXPECT_EQ(report.at("resumed_at").get<size_t>(), 25u);
+    EXPECT_EQ(report.at("resumed_at").get<size_t>(), size_t(kPlan.interrupt_at));
     EXPECT_EQ(report.at("per_frame").size(), size_t(kFrames));
     EXPECT_FALSE(report.at("interrupted").get<bool>());
 }
@@ -122,11 +130,12 @@ TEST(ScannerCheckpoint, ResumeAfterACrashContinuesFromThePeriodicCheckpoint) {
 
     const fs::path out = tmp.path / "crashed";
     auto o = options(out);
-    o.checkpoint_every = 15;
-    // A crash at frame 22: no outputs, the checkpoint of frame 15 stays.
+    o.checkpoint_every = kPlan.crash_every;
+    // A crash at frame 22 (9): no outputs, the checkpoint of frame 15 (6) stays.
     EXPECT_THROW(scanner::scan_sequence(seq, config, o,
                                         [](const auto&, size_t done, size_t) {
-                                            if (done == 22) throw std::runtime_error("crash");
+                                            if (done == size_t(kPlan.crash_at))
+                                                throw std::runtime_error("crash");
                                         }),
                  std::runtime_error);
     ASSERT_TRUE(fs::exists(out / scanner::kCheckpointFile));
@@ -134,7 +143,7 @@ TEST(ScannerCheckpoint, ResumeAfterACrashContinuesFromThePeriodicCheckpoint) {
 
     o.resume = true;
     const auto resumed = scanner::scan_sequence(seq, config, o);
-    EXPECT_EQ(resumed.resumed_at, 15u);
+    EXPECT_EQ(resumed.resumed_at, size_t(kPlan.crash_every));
     EXPECT_EQ(read_text(out / "trajectory.txt"), read_text(tmp.path / "full" / "trajectory.txt"));
     EXPECT_EQ(resumed.mesh_vertices, full.mesh_vertices);
     EXPECT_EQ(resumed.map_surfels, full.map_surfels);

@@ -18,7 +18,8 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr int kFrames = 90;
-constexpr int kCutFirst = 25, kCutLast = 74;  // frames removed: 50 frames, 1.7 s
+constexpr int kCutFirst = 25, kCutLast = 74;                    // frames removed: 50 frames, 1.7 s
+constexpr int kShortFirst = kCutFirst - 10, kShortFrames = 15;  // the short run's range
 
 /// The cached synthetic sequence, and a copy of its lists without frames [kCutFirst, kCutLast]
 /// (the images are shared through symlinks).
@@ -61,7 +62,14 @@ scanner::ScanSummary scan(const fs::path& seq, const std::string& name, bool rec
     opt.output_dir = (fs::path(VSCAN_BINARY_DIR) / "test_out" / name).string();
     opt.write_map = false;
     opt.write_mesh = false;
-    const auto s = scanner::scan_sequence(TumSequence(seq.string()), config, opt);
+    // The sanitizer's short run (tests/synth_cache.hpp) starts 10 frames before the jump and
+    // stops 5 after it: the same jump, against a smaller map.
+    SequenceOptions so;
+    if (test_util::short_run()) {
+        so.first_frame = kShortFirst;
+        so.max_frames = kShortFrames;
+    }
+    const auto s = scanner::scan_sequence(TumSequence(seq.string(), so), config, opt);
     const auto gt = read_trajectory((seq / "groundtruth.txt").string());
     const auto est = read_trajectory((fs::path(opt.output_dir) / "trajectory.txt").string());
     *ate_rmse = eval::compute_ate(gt, est).error.rmse;
@@ -73,7 +81,7 @@ scanner::ScanSummary scan(const fs::path& seq, const std::string& name, bool rec
 // One test: each ctest case runs in its own process and would generate the sequence again.
 TEST(ScannerRecovery, JumpIsLostWithoutRecoveryAndTrackedWithIt) {
     const fs::path seq = jump_sequence();
-    const int frames = kFrames - (kCutLast - kCutFirst + 1);
+    const int frames = test_util::short_run() ? kShortFrames : kFrames - (kCutLast - kCutFirst + 1);
 
     double ate_without = 0, ate_with = 0;
     const auto without = scan(seq, "synth_90_jump_norecovery", false, &ate_without);

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <string>
 
 #include <nlohmann/json.hpp>
 
@@ -153,14 +154,27 @@ TEST(SynthScan, NegativeFocalLengthGivesTheDatasetsFrame) {
     fs::remove_all(flipped);
     fs::create_directories(flipped / "depth");
     fs::create_directories(flipped / "rgb");
-    for (const char* list : {"depth.txt", "rgb.txt", "groundtruth.txt"})
-        fs::copy_file(seq / list, flipped / list);
-    for (const auto& e : fs::directory_iterator(seq / "depth"))
-        write_png16((flipped / "depth" / e.path().filename()).string(),
-                    flipped_rows(read_png16(e.path().string())));
-    for (const auto& e : fs::directory_iterator(seq / "rgb"))
-        write_rgb_png((flipped / "rgb" / e.path().filename()).string(),
-                      flipped_rows(read_rgb(e.path().string())));
+    // Only the frames scanned are flipped, and listed.
+    constexpr int kScanned = 15;
+    fs::copy_file(seq / "groundtruth.txt", flipped / "groundtruth.txt");
+    for (const char* list : {"depth.txt", "rgb.txt"}) {
+        std::ifstream in(seq / list);
+        std::ofstream out(flipped / list);
+        std::string line;
+        int frames = 0;
+        while (std::getline(in, line) && frames < kScanned) {
+            out << line << "\n";
+            if (line.empty() || line[0] == '#') continue;
+            const std::string file = line.substr(line.find(' ') + 1);
+            if (std::string(list) == "depth.txt")
+                write_png16((flipped / file).string(),
+                            flipped_rows(read_png16((seq / file).string())));
+            else
+                write_rgb_png((flipped / file).string(),
+                              flipped_rows(read_rgb((seq / file).string())));
+            ++frames;
+        }
+    }
 
     const Intrinsics K = synth.K;
     char text[160];
@@ -170,7 +184,7 @@ TEST(SynthScan, NegativeFocalLengthGivesTheDatasetsFrame) {
                           const std::string& name) {
         SequenceOptions so;
         so.intrinsics = parse_intrinsics(intrinsics);
-        so.max_frames = 15;
+        so.max_frames = kScanned;
         scanner::ScanOptions opt;
         opt.output_dir = (fs::path(VSCAN_BINARY_DIR) / "test_out" / name).string();
         opt.write_map = false;

@@ -38,6 +38,11 @@ EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterAr
 # them under ASan took most of this run's time. The generator is still sanitized by the
 # datasets tests, which generate their own.
 export VSCAN_TEST_DATA="${VSCAN_TEST_DATA:-$REPO/build/test_data}"
+# The scan tests that run here in full take minutes under ASan: with VSCAN_TEST_SHORT they scan
+# fewer frames of the same sequences (tests/synth_cache.hpp short_run(): the checkpoint tests 16
+# of 40 frames, the recovery test 10 frames before the jump and 5 after), with the same
+# assertions. The release run (tools/test.sh) runs them in full.
+export VSCAN_TEST_SHORT="${VSCAN_TEST_SHORT-1}"
 
 # detect_leaks=0: see docs/ROBUSTNESS.md ("Sanitizers") for why leaks are not checked here.
 # These are exported before the build too: gtest_discover_tests runs each test binary at build
