@@ -14,8 +14,8 @@
 #include <Eigen/Core>
 
 #include "icp/point_cloud.hpp"
-#include "io/camera.hpp"
 #include "io/image.hpp"
+#include "io/intrinsics.hpp"
 
 namespace vscan::icp {
 

@@ -6,8 +6,8 @@
 #include <Eigen/Geometry>
 
 #include "icp/result.hpp"
-#include "io/camera.hpp"
 #include "io/image.hpp"
+#include "io/intrinsics.hpp"
 
 namespace vscan::icp {
 

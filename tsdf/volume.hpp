@@ -6,8 +6,8 @@
 #include <openvdb/openvdb.h>
 #include <Eigen/Geometry>
 
-#include "io/camera.hpp"
 #include "io/image.hpp"
+#include "io/intrinsics.hpp"
 #include "io/mesh.hpp"
 
 namespace vscan::tsdf {
