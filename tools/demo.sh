@@ -3,7 +3,7 @@
 # generate a sequence, scan it, write mesh + trajectory, print ATE and mesh error against GT.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$repo/tools/build.sh"
+"$repo/tools/build.sh" vscan  # only the command line tool: the tests are tools/test.sh's
 vscan="$repo/build/tools/vscan"
 seq="$repo/synth_default"
 out="$repo/out_default"
