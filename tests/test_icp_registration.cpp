@@ -272,7 +272,12 @@ TEST_F(BlobTest, RobustKernelsAndSparseBeatL2WithOutliers) {
     std::printf("translation / D: L2 %.5f, Tukey %.5f, Cauchy %.5f, lp %.5f, sparse ICP %.5f\n",
                 l2.translation, tukey.translation, cauchy.translation, lp.translation,
                 sparse.translation);
+    // The outliers pull L2 off (0.39 deg, 0.00058 D when written); every robust method stays
+    // within absolute bounds (at most 0.17 deg, 0.00024 D), and at half of L2's error or less.
+    EXPECT_GT(l2.rotation_deg, 0.3);
     for (const Errors& e : {tukey, cauchy, lp, sparse}) {
+        EXPECT_LT(e.rotation_deg, 0.25);
+        EXPECT_LT(e.translation, 0.0004);
         EXPECT_LT(e.rotation_deg, 0.5 * l2.rotation_deg);
         EXPECT_LT(e.translation, 0.5 * l2.translation);
     }
@@ -388,7 +393,10 @@ TEST(SmallBlob, SparseIcpRecoversThirtyDegreesAndResistsOutliers) {
     const Errors sparse = oc.sparse();
     std::printf("outliers: L2 %.4f deg %.5f D, sparse %.4f deg %.5f D\n", l2.rotation_deg,
                 l2.translation, sparse.rotation_deg, sparse.translation);
-    // As the 20000-point BlobTest: under half of L2's error (1.83 vs 0.52 deg here).
+    // As the 20000-point BlobTest: within absolute bounds (0.52 deg, 0.0006 D when written) and
+    // under half of L2's error (1.83 deg).
+    EXPECT_LT(sparse.rotation_deg, 0.8);
+    EXPECT_LT(sparse.translation, 0.001);
     EXPECT_LT(sparse.rotation_deg, 0.5 * l2.rotation_deg);
     EXPECT_LT(sparse.translation, 0.5 * l2.translation);
 }
