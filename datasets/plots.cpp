@@ -5,9 +5,12 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <numbers>
 #include <numeric>
 #include <stdexcept>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -280,6 +283,25 @@ std::string title_or(const PlotStyle& style, const std::string& fallback) {
     return style.title.empty() ? fallback : style.title + ": " + fallback;
 }
 
+/// The Middlebury colour wheel (colorcode.cpp, Baker et al. 2011): 55 colours through
+/// red-yellow-green-cyan-blue-magenta, spaced by perceptual distance.
+using Wheel = std::array<std::array<int, 3>, 55>;
+const Wheel& colour_wheel() {
+    static const Wheel wheel = [] {
+        Wheel w{};
+        constexpr int RY = 15, YG = 6, GC = 4, CB = 11, BM = 13, MR = 6;
+        int k = 0;
+        for (int i = 0; i < RY; ++i) w[k++] = {255, 255 * i / RY, 0};
+        for (int i = 0; i < YG; ++i) w[k++] = {255 - 255 * i / YG, 255, 0};
+        for (int i = 0; i < GC; ++i) w[k++] = {0, 255, 255 * i / GC};
+        for (int i = 0; i < CB; ++i) w[k++] = {0, 255 - 255 * i / CB, 255};
+        for (int i = 0; i < BM; ++i) w[k++] = {255 * i / BM, 0, 255};
+        for (int i = 0; i < MR; ++i) w[k++] = {255, 0, 255 - 255 * i / MR};
+        return w;
+    }();
+    return wheel;
+}
+
 }  // namespace
 
 StageTimes read_stage_times(const std::string& report_path) {
@@ -469,6 +491,50 @@ void plot_stage_times(const std::string& path, const StageTimes& times, const Pl
     // The legend goes top-left or top-right: stacked bands fill the bottom.
     fig.legend(legend);
     fig.save(path);
+}
+
+// ---- optical flow ----------------------------------------------------------------------------
+
+Rgb8 flow_color(float u, float v) {
+    const Wheel& wheel = colour_wheel();
+    const int ncols = int(wheel.size());
+    const float rad = std::sqrt(u * u + v * v);
+    const float a = std::atan2(-v, -u) / std::numbers::pi_v<float>;
+    const float fk = (a + 1.0f) / 2.0f * float(ncols - 1);
+    const int k0 = std::clamp(int(fk), 0, ncols - 1);
+    const int k1 = (k0 + 1) % ncols;
+    const float f = fk - float(k0);
+    Rgb8 pix = Rgb8::Zero();
+    for (int b = 0; b < 3; ++b) {
+        const float col0 = float(wheel[k0][b]) / 255.0f, col1 = float(wheel[k1][b]) / 255.0f;
+        float col = (1.0f - f) * col0 + f * col1;
+        if (rad <= 1.0f)
+            col = 1.0f - rad * (1.0f - col);  // saturation grows with the radius
+        else
+            col *= 0.75f;  // out of range
+        pix[b] = uint8_t(std::clamp(std::lround(255.0f * col), 0L, 255L));
+    }
+    return pix;
+}
+
+ColorImage flow_to_color(const Image<Eigen::Vector2f>& flow, float max_flow) {
+    if (!(max_flow > 0.0f)) {
+        double largest = 0.0;
+        for (const auto& v : flow.data)
+            if (v.allFinite()) largest = std::max(largest, v.cast<double>().norm());
+        max_flow = float(largest);
+    }
+    if (!(max_flow > 0.0f)) max_flow = 1.0f;  // all zero (or unknown): white (or black)
+    ColorImage out(flow.width, flow.height, Rgb8::Zero());
+    const float inv = 1.0f / max_flow;
+    tbb::parallel_for(tbb::blocked_range<int>(0, flow.height, 8), [&](const auto& rows) {
+        for (int y = rows.begin(); y < rows.end(); ++y)
+            for (int x = 0; x < flow.width; ++x) {
+                const auto& v = flow(x, y);
+                out(x, y) = v.allFinite() ? flow_color(v.x() * inv, v.y() * inv) : Rgb8(0, 0, 0);
+            }
+    });
+    return out;
 }
 
 }  // namespace vscan::eval

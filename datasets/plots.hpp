@@ -2,11 +2,15 @@
 /// @brief Evaluation plots as PNG (drawn with OpenCV): trajectory top view of the ground truth
 /// against the aligned estimate, ATE over time, and milliseconds per stage over the frames.
 /// Every plot is written atomically (temporary file + rename), so a failed run leaves no
-/// partial image; errors throw std::runtime_error naming the path.
+/// partial image; errors throw std::runtime_error naming the path. And the picture of an
+/// optical-flow field, the Middlebury colour coding.
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "datasets/evaluate.hpp"
+#include "io/image.hpp"
 #include "io/trajectory.hpp"
 
 namespace vscan::eval {
@@ -46,6 +50,15 @@ void plot_ate_over_time(const std::string& path, const Trajectory& est, const At
 /// Throws std::invalid_argument when the rows of `times` disagree in length.
 void plot_stage_times(const std::string& path, const StageTimes& times,
                       const PlotStyle& style = {});
+
+/// @brief Middlebury colour coding of an optical-flow field (Baker et al. 2011, colorcode.cpp;
+/// the flow of icp/flow.hpp, NaN where unknown): hue from the direction on a 55-colour
+/// wheel, saturation from |d| / max_flow; zero flow is white, unknown black, and vectors longer
+/// than max_flow are darkened (x 0.75). max_flow <= 0: the largest valid magnitude. Channels are
+/// rounded where colorcode.cpp truncates (at most 1 apart).
+[[nodiscard]] ColorImage flow_to_color(const Image<Eigen::Vector2f>& flow, float max_flow = 0.0f);
+/// @brief The colour of one normalised flow vector (|(u, v)| = 1 is the rim of the wheel).
+[[nodiscard]] Rgb8 flow_color(float u, float v);
 
 /// The colours the plots use, RGB (for tests and documentation).
 namespace plot_colors {

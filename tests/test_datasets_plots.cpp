@@ -1,10 +1,12 @@
 // Evaluation plots: PNGs of the requested size, with the curves drawn in their colours where
-// the data is, report.json read back in pipeline order, and no partial file on failure.
+// the data is, report.json read back in pipeline order, and no partial file on failure; the
+// Middlebury colour coding of optical flow.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include <nlohmann/json.hpp>
 
@@ -46,6 +48,11 @@ size_t count_colour(const ColorImage& img, const unsigned char c[3], int tol = 1
     size_t n = 0;
     for (const auto& p : img.data) n += near(p, c, tol);
     return n;
+}
+
+/// |a - b| <= 1 per channel (the wheel's rounding).
+bool within_one(const Rgb8& a, const Rgb8& b) {
+    return (a.cast<int>() - b.cast<int>()).cwiseAbs().maxCoeff() <= 1;
 }
 
 }  // namespace
@@ -201,4 +208,28 @@ TEST(Plots, UnwritablePathThrowsNamingItAndLeavesNoFile) {
     size_t entries = 0;
     for (const auto& e : fs::directory_iterator(dir)) ++entries, (void)e;
     EXPECT_EQ(entries, 1u);  // only the blocking directory
+}
+
+TEST(Plots, MiddleburyFlowColourWheel) {
+    EXPECT_EQ(eval::flow_color(0, 0), Rgb8(255, 255, 255));  // no motion is white
+    // colorcode.cpp's angle is atan2(-v, -u) / pi: pure +x gives atan2(-0, -1) = -pi, the
+    // first wheel colour, pure red; -x lands on colour 27 = CB 2: (0, 255 - 255 * 2 / 11, 255).
+    EXPECT_EQ(eval::flow_color(1, 0), Rgb8(255, 0, 0));
+    EXPECT_EQ(eval::flow_color(-1, 0), Rgb8(0, 209, 255));
+    // +y (down, image coordinates) halfway between RY colours 13 and 14: (255, 229.5, 0).
+    EXPECT_TRUE(within_one(eval::flow_color(0, 1), Rgb8(255, 229, 0)));
+    // Just above +x wraps to the last colour, MR 5: (255, 0, 255 - 255 * 5 / 6) = (255, 0, 43).
+    EXPECT_TRUE(within_one(eval::flow_color(1, -1e-4f), Rgb8(255, 0, 43)));
+    // Half the maximum: halfway to white. Beyond the maximum: darkened by 0.75.
+    EXPECT_TRUE(within_one(eval::flow_color(0.5f, 0), Rgb8(255, 128, 128)));
+    EXPECT_EQ(eval::flow_color(2, 0), Rgb8(191, 0, 0));
+
+    Image<Eigen::Vector2f> flow(3, 1, Eigen::Vector2f::Zero());
+    flow(1, 0) = Eigen::Vector2f(4, 0);
+    flow(2, 0) = Eigen::Vector2f::Constant(std::numeric_limits<float>::quiet_NaN());
+    const ColorImage c = eval::flow_to_color(flow);  // normalised by the largest magnitude, 4
+    EXPECT_EQ(c(0, 0), Rgb8(255, 255, 255));
+    EXPECT_EQ(c(1, 0), Rgb8(255, 0, 0));
+    EXPECT_EQ(c(2, 0), Rgb8(0, 0, 0));  // unknown is black
+    EXPECT_TRUE(within_one(eval::flow_to_color(flow, 8.0f)(1, 0), Rgb8(255, 128, 128)));
 }

@@ -1,5 +1,5 @@
-// Optical flow (icp/optical_flow.hpp) against known answers: analytic textures moved by known
-// flow fields, a real TUM frame warped by a known affine motion, the Middlebury formats.
+// Optical flow (icp/lucas_kanade.hpp, icp/horn_schunck.hpp) against known answers: analytic
+// textures moved by known flow fields, a real TUM frame warped by a known affine motion.
 #include <gtest/gtest.h>
 
 #include <opencv2/core.hpp>
@@ -9,7 +9,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <functional>
 #include <random>
 #include <string>
@@ -19,7 +18,8 @@
 #include <tbb/global_control.h>
 #include <Eigen/Geometry>
 
-#include "icp/optical_flow.hpp"
+#include "icp/horn_schunck.hpp"
+#include "icp/lucas_kanade.hpp"
 #include "io/image_io.hpp"
 
 namespace {
@@ -189,71 +189,6 @@ TEST(Flow, WarpAndPyramidConventions) {
     EXPECT_FLOAT_EQ(sample_bilinear(I, 10.5f, 20.0f), 0.5f * (I(10, 20) + I(11, 20)));
     const GrayImage shifted = warp_image(I, FlowField(64, 48, Eigen::Vector2f(1, 2)));
     EXPECT_FLOAT_EQ(shifted(10, 20), I(11, 22));
-}
-
-TEST(Flow, FloRoundTrip) {
-    FlowField flow(7, 5, Eigen::Vector2f::Zero());
-    for (size_t i = 0; i < flow.size(); ++i)
-        flow.data[i] = Eigen::Vector2f(0.25f * float(i) - 3.0f, -1.5f * float(i % 3));
-    flow(3, 2) = Eigen::Vector2f::Constant(std::numeric_limits<float>::quiet_NaN());
-    const fs::path path = fs::temp_directory_path() / "vscan_test_icp_flow.flo";
-    write_flo(path.string(), flow);
-    EXPECT_EQ(fs::file_size(path), 12u + 7u * 5u * 8u);
-    {
-        std::ifstream in(path, std::ios::binary);
-        char tag[4];
-        in.read(tag, 4);
-        EXPECT_EQ(std::string(tag, 4), "PIEH");  // 202021.25 as a little-endian float
-    }
-    const FlowField back = read_flo(path.string());
-    ASSERT_EQ(back.width, 7);
-    ASSERT_EQ(back.height, 5);
-    for (size_t i = 0; i < flow.size(); ++i) {
-        if (!flow.data[i].allFinite()) {
-            EXPECT_FALSE(back.data[i].allFinite());
-            continue;
-        }
-        EXPECT_EQ(back.data[i], flow.data[i]) << i;
-    }
-    // A truncated file and a file of another kind are refused.
-    fs::resize_file(path, 40);
-    EXPECT_THROW((void)read_flo(path.string()), std::runtime_error);
-    {
-        std::ofstream out(path, std::ios::binary);
-        out << "not a flow file";
-    }
-    EXPECT_THROW((void)read_flo(path.string()), std::runtime_error);
-    fs::remove(path);
-    EXPECT_THROW((void)read_flo(path.string()), std::runtime_error);
-}
-
-/// |a - b| <= 1 per channel (the wheel's rounding).
-bool near(const Rgb8& a, const Rgb8& b) {
-    return (a.cast<int>() - b.cast<int>()).cwiseAbs().maxCoeff() <= 1;
-}
-
-TEST(Flow, MiddleburyColourWheel) {
-    EXPECT_EQ(flow_color(0, 0), Rgb8(255, 255, 255));  // no motion is white
-    // colorcode.cpp's angle is atan2(-v, -u) / pi: pure +x gives atan2(-0, -1) = -pi, the
-    // first wheel colour, pure red; -x lands on colour 27 = CB 2: (0, 255 - 255 * 2 / 11, 255).
-    EXPECT_EQ(flow_color(1, 0), Rgb8(255, 0, 0));
-    EXPECT_EQ(flow_color(-1, 0), Rgb8(0, 209, 255));
-    // +y (down, image coordinates) halfway between RY colours 13 and 14: (255, 229.5, 0).
-    EXPECT_TRUE(near(flow_color(0, 1), Rgb8(255, 229, 0)));
-    // Just above +x wraps to the last colour, MR 5: (255, 0, 255 - 255 * 5 / 6) = (255, 0, 43).
-    EXPECT_TRUE(near(flow_color(1, -1e-4f), Rgb8(255, 0, 43)));
-    // Half the maximum: halfway to white. Beyond the maximum: darkened by 0.75.
-    EXPECT_TRUE(near(flow_color(0.5f, 0), Rgb8(255, 128, 128)));
-    EXPECT_EQ(flow_color(2, 0), Rgb8(191, 0, 0));
-
-    FlowField flow(3, 1, Eigen::Vector2f::Zero());
-    flow(1, 0) = Eigen::Vector2f(4, 0);
-    flow(2, 0) = Eigen::Vector2f::Constant(std::numeric_limits<float>::quiet_NaN());
-    const ColorImage c = flow_to_color(flow);  // normalised by the largest magnitude, 4
-    EXPECT_EQ(c(0, 0), Rgb8(255, 255, 255));
-    EXPECT_EQ(c(1, 0), Rgb8(255, 0, 0));
-    EXPECT_EQ(c(2, 0), Rgb8(0, 0, 0));  // unknown is black
-    EXPECT_TRUE(near(flow_to_color(flow, 8.0f)(1, 0), Rgb8(255, 128, 128)));
 }
 
 TEST(Flow, InvalidArguments) {

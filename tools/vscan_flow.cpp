@@ -2,7 +2,10 @@
 #include <chrono>
 #include <cstdio>
 
-#include "icp/optical_flow.hpp"
+#include "datasets/plots.hpp"
+#include "icp/horn_schunck.hpp"
+#include "icp/lucas_kanade.hpp"
+#include "io/flow_io.hpp"
 #include "io/image_io.hpp"
 #include "tools/commands.hpp"
 
@@ -64,8 +67,8 @@ Command add_flow_command(CLI::App& app) {
                 const double ms =
                     std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
                         .count();
-                write_rgb_png(a->output, icp::flow_to_color(flow, a->max_flow));
-                if (!a->flo.empty()) icp::write_flo(a->flo, flow);
+                write_rgb_png(a->output, eval::flow_to_color(flow, a->max_flow));
+                if (!a->flo.empty()) write_flo(a->flo, flow);
                 const icp::FlowStats s = icp::flow_stats(flow);
                 std::printf(
                     "%s: %dx%d, %s, mean |flow| %.3f px, max %.3f px, valid %.1f%%, %.1f ms\n",
