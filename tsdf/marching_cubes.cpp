@@ -16,6 +16,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
 
+#include "tsdf/grids.hpp"
 #include "tsdf/marching_cubes_tables.hpp"
 #include "tsdf/sampling.hpp"
 #include "tsdf/volume.hpp"
@@ -23,10 +24,8 @@
 namespace vscan::tsdf {
 namespace {
 
-using FloatLeaf = openvdb::FloatTree::LeafNodeType;
-constexpr int kDim = 8;           // leaf size in voxels
-constexpr int kBlock = kDim + 1;  // a leaf plus its +x/+y/+z neighbour layer
-constexpr int kKeyBits = 20;      // per axis: 2^20 voxels = 10 km at 1 cm
+constexpr int kBlock = kLeafDim + 1;  // a leaf plus its +x/+y/+z neighbour layer
+constexpr int kKeyBits = 20;          // per axis: 2^20 voxels = 10 km at 1 cm
 // Keep a vertex off the cube corners so that no two vertices coincide (exact zeros).
 constexpr float kMinEdgeT = 1e-4f;
 
@@ -71,7 +70,7 @@ void load_block(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weigh
         for (int y = 0; y < kBlock; ++y) {
             for (int z = 0; z < kBlock; ++z) {
                 const int i = block_index(x, y, z);
-                if (x < kDim && y < kDim && z < kDim) {
+                if (x < kLeafDim && y < kLeafDim && z < kLeafDim) {
                     const int n = (x << 6) | (y << 3) | z;
                     b.value[i] = tv[n];
                     b.ok[i] = mask.isOn(openvdb::Index(n)) && (!wv || wv[n] >= min_weight);
@@ -115,9 +114,9 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
     constexpr int kStep[3] = {kBlock * kBlock, kBlock, 1};
 
     // Vertices on the edges this leaf owns (lower end inside the leaf).
-    for (int x = 0; x < kDim; ++x) {
-        for (int y = 0; y < kDim; ++y) {
-            for (int z = 0; z < kDim; ++z) {
+    for (int x = 0; x < kLeafDim; ++x) {
+        for (int y = 0; y < kLeafDim; ++y) {
+            for (int z = 0; z < kLeafDim; ++z) {
                 const int i = block_index(x, y, z);
                 if (!b.ok[i]) continue;
                 const float f0 = b.value[i];
@@ -150,9 +149,9 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
 
     // Cubes whose min corner is inside the leaf.
     const auto& table = mc::kCaseTable;
-    for (int x = 0; x < kDim; ++x) {
-        for (int y = 0; y < kDim; ++y) {
-            for (int z = 0; z < kDim; ++z) {
+    for (int x = 0; x < kLeafDim; ++x) {
+        for (int y = 0; y < kLeafDim; ++y) {
+            for (int z = 0; z < kLeafDim; ++z) {
                 int corner_index[8];
                 int config = 0;
                 for (int c = 0; c < 8; ++c) {
