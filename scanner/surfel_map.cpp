@@ -19,6 +19,7 @@
 #include "io/binary.hpp"
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
+#include "scanner/mesh_export.hpp"
 
 namespace vscan::scanner {
 namespace {
@@ -582,16 +583,8 @@ MapExportResult SurfelMap::export_to(const MapExportOptions& options) const {
         write_glb((dir / "surfels.glb").string(), points);  // no faces: glTF POINTS
         r.files.insert(r.files.end(), {"surfels.ply", "surfels.glb"});
     }
-    if (options.write_mesh) {
-        TriMesh mesh = fuse_into_volume().extract_mesh(options.mesh_min_weight);
-        if (options.axis_signs[0] != 1 || options.axis_signs[1] != 1 || options.axis_signs[2] != 1)
-            mesh = mirrored(mesh, options.axis_signs);
-        r.mesh_vertices = mesh.n_vertices();
-        r.mesh_faces = mesh.n_faces();
-        write_ply((dir / "mesh.ply").string(), mesh);
-        write_glb((dir / "mesh.glb").string(), mesh);
-        r.files.insert(r.files.end(), {"mesh.ply", "mesh.glb"});
-    }
+    if (options.write_mesh)
+        write_mesh_files(fuse_into_volume().extract_mesh(options.mesh_min_weight), options, r);
     return r;
 }
 

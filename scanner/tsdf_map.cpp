@@ -8,27 +8,9 @@
 #include <openvdb/io/Stream.h>
 
 #include "io/file_util.hpp"
-#include "io/mesh_io.hpp"
+#include "scanner/mesh_export.hpp"
 
 namespace vscan::scanner {
-
-const char* map_kind_name(MapKind kind) { return kind == MapKind::kTsdf ? "tsdf" : "surfels"; }
-
-MapKind parse_map_kind(const std::string& name) {
-    if (name == "tsdf") return MapKind::kTsdf;
-    if (name == "surfels") return MapKind::kSurfels;
-    throw std::invalid_argument("map backend must be tsdf or surfels, got '" + name + "'");
-}
-
-void Map::save_state(std::ostream& /*os*/) const {
-    throw std::logic_error(std::string("the ") + map_kind_name(kind()) +
-                           " map backend does not support checkpoints");
-}
-
-void Map::load_state(std::istream& /*is*/) {
-    throw std::logic_error(std::string("the ") + map_kind_name(kind()) +
-                           " map backend does not support checkpoints");
-}
 
 TsdfMap::TsdfMap(const tsdf::VolumeConfig& volume, const raycast::RaycastConfig& raycast)
     : volume_(volume), raycast_(raycast) {}
@@ -51,20 +33,11 @@ void TsdfMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_came
 }
 
 MapExportResult TsdfMap::export_to(const MapExportOptions& options) const {
-    const std::filesystem::path out(options.output_dir);
     MapExportResult r;
-    if (options.write_mesh) {
-        TriMesh mesh = volume_.extract_mesh(options.mesh_min_weight);
-        if (options.axis_signs[0] != 1 || options.axis_signs[1] != 1 || options.axis_signs[2] != 1)
-            mesh = mirrored(mesh, options.axis_signs);
-        r.mesh_vertices = mesh.n_vertices();
-        r.mesh_faces = mesh.n_faces();
-        write_ply((out / "mesh.ply").string(), mesh);
-        write_glb((out / "mesh.glb").string(), mesh);
-        r.files.insert(r.files.end(), {"mesh.ply", "mesh.glb"});
-    }
+    if (options.write_mesh)
+        write_mesh_files(volume_.extract_mesh(options.mesh_min_weight), options, r);
     if (options.write_map) {
-        write_atomically((out / "map.vdb").string(),
+        write_atomically((std::filesystem::path(options.output_dir) / "map.vdb").string(),
                          [&](const std::string& tmp) { volume_.save(tmp); });
         r.files.push_back("map.vdb");
     }
