@@ -148,53 +148,94 @@ size_t SurfelMap::add_surfel(const Eigen::Vector3f& position, const Eigen::Vecto
     return i;
 }
 
-void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
-                          const Intrinsics& K_frame, const Eigen::Isometry3d& T_world_camera) {
-    const int level = config_.integrate_level;
-    if (size_t(level) >= pyramid.levels.size())
-        throw std::invalid_argument("SurfelMap::integrate: integrate_level " +
-                                    std::to_string(level) + " but the pyramid has " +
-                                    std::to_string(pyramid.levels.size()) + " level(s)");
-    const PyramidLevel& L = pyramid.levels[size_t(level)];
-    const Intrinsics K = K_frame.level(level);
-    if (L.vertices.width != K.width || L.vertices.height != K.height)
-        throw std::invalid_argument("SurfelMap::integrate: pyramid level " + std::to_string(level) +
-                                    " is " + std::to_string(L.vertices.width) + "x" +
-                                    std::to_string(L.vertices.height) + ", camera " +
-                                    std::to_string(K.width) + "x" + std::to_string(K.height));
-    const bool has_color =
-        frame.color.width == K_frame.width && frame.color.height == K_frame.height;
-    // The colour of a level pixel: the mean of its 2^level x 2^level block of the frame.
-    const int block = 1 << level;
-    auto color_at = [&](int u, int v) -> Eigen::Vector3f {
+/// integrate()'s view of one frame at integrate_level: the level's maps and camera, the pose,
+/// and the frame's colour averaged over each level pixel's block.
+struct SurfelMap::LevelFrame {
+    LevelFrame(const Frame& frame_in, const FramePyramid& pyramid, const Intrinsics& K_frame,
+               const Eigen::Isometry3d& T_world_camera, int level_in)
+        : frame(frame_in),
+          level(level_in),
+          L(checked_level(pyramid, level_in)),
+          K(K_frame.level(level_in)),
+          W(K.width),
+          H(K.height),
+          npix(size_t(W) * size_t(H)),
+          block(1 << level_in),
+          has_color(frame_in.color.width == K_frame.width &&
+                    frame_in.color.height == K_frame.height),
+          T_wc(T_world_camera.cast<float>()),
+          T_cw(T_wc.inverse()),
+          R_wc(T_wc.linear()),
+          fx(float(K.fx)),
+          fy(float(K.fy)),
+          cx(float(K.cx)),
+          cy(float(K.cy)),
+          focal(0.5f * (fx + fy)) {
+        if (L.vertices.width != K.width || L.vertices.height != K.height)
+            throw std::invalid_argument(
+                "SurfelMap::integrate: pyramid level " + std::to_string(level) + " is " +
+                std::to_string(L.vertices.width) + "x" + std::to_string(L.vertices.height) +
+                ", camera " + std::to_string(K.width) + "x" + std::to_string(K.height));
+    }
+
+    /// The colour of a level pixel: the mean of its 2^level x 2^level block of the frame.
+    [[nodiscard]] Eigen::Vector3f color_at(int u, int v) const {
         Eigen::Vector3f sum = Eigen::Vector3f::Zero();
         for (int y = v * block; y < (v + 1) * block; ++y)
             for (int x = u * block; x < (u + 1) * block; ++x)
                 sum += frame.color(x, y).cast<float>();
         return sum / float(block * block);
-    };
+    }
+
+    const Frame& frame;
+    const int level;
+    const PyramidLevel& L;
+    const Intrinsics K;  ///< at the level
+    const int W, H;
+    const size_t npix;
+    const int block;  ///< frame pixels per level pixel along each axis
+    const bool has_color;
+    const Eigen::Isometry3f T_wc, T_cw;
+    const Eigen::Matrix3f R_wc;
+    const float fx, fy, cx, cy;
+    const float focal;  ///< the mean focal length, for the surfel radius
+
+  private:
+    static const PyramidLevel& checked_level(const FramePyramid& pyramid, int level) {
+        if (size_t(level) >= pyramid.levels.size())
+            throw std::invalid_argument("SurfelMap::integrate: integrate_level " +
+                                        std::to_string(level) + " but the pyramid has " +
+                                        std::to_string(pyramid.levels.size()) + " level(s)");
+        return pyramid.levels[size_t(level)];
+    }
+};
+
+void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
+                          const Intrinsics& K_frame, const Eigen::Isometry3d& T_world_camera) {
+    const LevelFrame lf(frame, pyramid, K_frame, T_world_camera, config_.integrate_level);
     ++time_;
     poses_.push_back(T_world_camera);
     K_last_ = K_frame;
     last_ = {};
+    remove_and_index(lf);
+    cache_index_surfels(lf.npix);
+    associate(lf);
+    update_surfels(lf);
+    add_surfels(lf);
+}
 
-    const int W = K.width, H = K.height;
-    const size_t npix = size_t(W) * size_t(H);
-    const Eigen::Isometry3f T_wc = T_world_camera.cast<float>();
-    const Eigen::Isometry3f T_cw = T_wc.inverse();
-    const Eigen::Matrix3f R_wc = T_wc.linear();
-    const float fx = float(K.fx), fy = float(K.fy), cx = float(K.cx), cy = float(K.cy);
-    const float f = 0.5f * (fx + fy);
-    const float cos_normal = std::cos(config_.max_normal_angle_deg * float(M_PI) / 180.0f);
-    const float max_d = config_.max_distance;
+// 1. Removal, and the association index map (Keller sec. 4.1-4.3). Per surfel: unstable past the
+// window -> removed; in front of the measured surface at its pixel and all 8 neighbours (free
+// space) -> removed; else, when facing the camera, its centre's pixel keeps the nearest surfel.
+// The removed slots join the free list.
+void SurfelMap::remove_and_index(const LevelFrame& lf) {
+    const int W = lf.W, H = lf.H;
+    const float fx = lf.fx, fy = lf.fy, cx = lf.cx, cy = lf.cy;
+    const Eigen::Isometry3f& T_cw = lf.T_cw;
+    const Eigen::Matrix3f& R_wc = lf.R_wc;
     const float stable = config_.stable_confidence;
-    const DepthImage& D = L.depth;
-
-    // 1. Removal, and the association index map (Keller sec. 4.1-4.3). Per surfel: unstable
-    // past the window -> removed; in front of the measured surface at its pixel and all 8
-    // neighbours (free space) -> removed; else, when facing the camera, its centre's pixel
-    // keeps the nearest surfel.
-    fill_empty(index_, npix);
+    const DepthImage& D = lf.L.depth;
+    fill_empty(index_, lf.npix);
     for (auto& v : removed_) v.clear();
     std::atomic<size_t> n_unstable{0}, n_free{0};
     tbb::parallel_for(tbb::blocked_range<size_t>(0, s_.size(), kGrain), [&](const auto& r) {
@@ -237,15 +278,15 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
     });
     last_.removed_unstable = n_unstable;
     last_.removed_free_space = n_free;
-    {
-        const size_t before = free_.size();
-        for (auto& v : removed_) free_.insert(free_.end(), v.begin(), v.end());
-        // Sorted, so slot reuse does not depend on the thread schedule.
-        std::sort(free_.begin() + std::ptrdiff_t(before), free_.end(), std::greater<>());
-    }
+    const size_t before = free_.size();
+    for (auto& v : removed_) free_.insert(free_.end(), v.begin(), v.end());
+    // Sorted, so slot reuse does not depend on the thread schedule.
+    std::sort(free_.begin() + std::ptrdiff_t(before), free_.end(), std::greater<>());
+}
 
-    // The index map's surfels, gathered into pixel order once: the association reads each
-    // 9 times, and from here its reads are sequential instead of scattered over the map.
+// The index map's surfels, gathered into pixel order once: the association reads each 9 times,
+// and from here its reads are sequential instead of scattered over the map.
+void SurfelMap::cache_index_surfels(size_t npix) {
     cache_.resize(npix);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, npix, 1 << 13), [&](const auto& r) {
         for (size_t k = r.begin(); k != r.end(); ++k) {
@@ -255,12 +296,19 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
             cache_[k] = {s_.position[j], s_.normal[j], s_.radius[j]};
         }
     });
+}
 
-    // 2. Association, reading only. A valid measurement's candidates are the surfels held by
-    // its 3x3 neighbourhood of the index map that lie close along their normal (max_distance
-    // + 3 sigma of the depth noise), face the same way, and hold it inside their disk (lateral
-    // distance < radius). The laterally nearest is its surfel; with none it is added.
-    action_.resize(npix);
+// 2. Association, reading only. A valid measurement's candidates are the surfels held by its 3x3
+// neighbourhood of the index map that lie close along their normal (max_distance + 3 sigma of
+// the depth noise), face the same way, and hold it inside their disk (lateral distance <
+// radius). The laterally nearest is its surfel; with none it is added.
+void SurfelMap::associate(const LevelFrame& lf) {
+    const int W = lf.W, H = lf.H;
+    const PyramidLevel& L = lf.L;
+    const Eigen::Isometry3f& T_wc = lf.T_wc;
+    const Eigen::Matrix3f& R_wc = lf.R_wc;
+    const float max_d = config_.max_distance;
+    action_.resize(lf.npix);
     tbb::parallel_for(tbb::blocked_range<int>(0, H, 4), [&](const tbb::blocked_range<int>& rows) {
         for (int v = rows.begin(); v != rows.end(); ++v) {
             for (int u = 0; u < W; ++u) {
@@ -300,12 +348,22 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
             }
         }
     });
+}
 
-    // 3. Update (Keller eq. 5-6, with the frame's measurements of a surfel summed): p <- (c p +
-    // sum a_k p_k) / (c + sum a_k), the same for the normal (renormalised) and colour,
-    // c <- c + sum a_k; the radius shrinks to the finest measurement's. A surfel's measurements
-    // are the pixels that chose it, all within the 3x3 window around its index pixel, so each
-    // surfel is updated from its own index pixel: no conflicts, no atomics, deterministic.
+// 3. Update (Keller eq. 5-6, with the frame's measurements of a surfel summed): p <- (c p + sum
+// a_k p_k) / (c + sum a_k), the same for the normal (renormalised) and colour, c <- c + sum a_k;
+// the radius shrinks to the finest measurement's. A surfel's measurements are the pixels that
+// chose it, all within the 3x3 window around its index pixel, so each surfel is updated from its
+// own index pixel: no conflicts, no atomics, deterministic.
+void SurfelMap::update_surfels(const LevelFrame& lf) {
+    const int W = lf.W, H = lf.H;
+    const PyramidLevel& L = lf.L;
+    const Intrinsics& K = lf.K;
+    const Eigen::Isometry3f& T_wc = lf.T_wc;
+    const Eigen::Matrix3f& R_wc = lf.R_wc;
+    const bool has_color = lf.has_color;
+    const float f = lf.focal;
+    const float cos_normal = std::cos(config_.max_normal_angle_deg * float(M_PI) / 180.0f);
     std::atomic<size_t> n_updated{0};
     tbb::parallel_for(tbb::blocked_range<int>(0, H, 4), [&](const tbb::blocked_range<int>& rows) {
         size_t here = 0;
@@ -328,7 +386,7 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
                         wsum += w;
                         psum += w * (T_wc * pc);
                         nsum += w * n;
-                        if (has_color) csum += w * color_at(x, y);
+                        if (has_color) csum += w * lf.color_at(x, y);
                         rmin = std::min(rmin, surfel_radius(pc, nc, f, config_.min_cos_view));
                     }
                 }
@@ -350,9 +408,19 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
         n_updated += here;
     });
     last_.updated = n_updated;
+}
 
-    // 4. Addition: the unmatched, uncovered measurements become surfels, into free slots
-    // first. The pixel list is gathered in order, so slots do not depend on the schedule.
+// 4. Addition: the unmatched, uncovered measurements become surfels, into free slots first. The
+// pixel list is gathered in order, so slots do not depend on the schedule.
+void SurfelMap::add_surfels(const LevelFrame& lf) {
+    const int W = lf.W;
+    const size_t npix = lf.npix;
+    const PyramidLevel& L = lf.L;
+    const Intrinsics& K = lf.K;
+    const Eigen::Isometry3f& T_wc = lf.T_wc;
+    const Eigen::Matrix3f& R_wc = lf.R_wc;
+    const bool has_color = lf.has_color;
+    const float f = lf.focal;
     add_pixels_.clear();
     if (growth_)  // the memory bound (Map::set_growth): without it nothing is added
         for (size_t pix = 0; pix < npix; ++pix)
@@ -373,7 +441,7 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
             s_.normal[i] = R_wc * nc;
             s_.radius[i] = surfel_radius(pc, nc, f, config_.min_cos_view);
             s_.confidence[i] = radial_weight(float(u), float(v), K, config_.radial_sigma);
-            s_.color[i] = has_color ? Rgb8((color_at(u, v).array() + 0.5f).cast<uint8_t>())
+            s_.color[i] = has_color ? Rgb8((lf.color_at(u, v).array() + 0.5f).cast<uint8_t>())
                                     : Rgb8(200, 200, 200);
             s_.created[i] = s_.last_seen[i] = time_;
         }

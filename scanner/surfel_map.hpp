@@ -132,6 +132,20 @@ class SurfelMap final : public Map {
   private:
     /// The confidence threshold of a stable surfel at this time.
     [[nodiscard]] float stable_threshold() const;
+    /// integrate()'s view of the frame at integrate_level (surfel_map.cpp).
+    struct LevelFrame;
+    // integrate()'s steps, in this order (Keller et al. 2013, sec. 4).
+    /// 1. Removes unstable surfels past the window and surfels in free space; every other
+    /// surfel facing the camera competes for its centre's pixel of index_ (nearest wins).
+    void remove_and_index(const LevelFrame& lf);
+    /// The index map's surfels gathered into cache_, in pixel order.
+    void cache_index_surfels(size_t npix);
+    /// 2. Per measured pixel, in action_: the surfel it updates, kAdd or kNothing.
+    void associate(const LevelFrame& lf);
+    /// 3. Each surfel of the index map fuses the measurements that chose it.
+    void update_surfels(const LevelFrame& lf);
+    /// 4. The measurements that chose kAdd become surfels, into free slots first.
+    void add_surfels(const LevelFrame& lf);
     struct Hit {  ///< one pixel a splatted disk covers
         uint32_t pixel, slot;
         float z, lateral2;  ///< depth of the ray-plane intersection; (lateral / radius)^2
