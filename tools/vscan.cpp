@@ -33,12 +33,15 @@ int main(int argc, char** argv) {
         vscan::cli::add_synth_face_command(app), vscan::cli::add_face_bench_command(app),
     };
     CLI11_PARSE(app, argc, argv);
-    try {
-        for (auto& c : commands)
-            if (c.app->parsed()) return c.run();
-    } catch (const std::exception& e) {
-        std::fprintf(stderr, "vscan: error: %s\n", e.what());
-        return 1;
+    // Every command's errors end here, named by the command: "vscan align: error: ...".
+    for (auto& c : commands) {
+        if (!c.app->parsed()) continue;
+        try {
+            return c.run();
+        } catch (const std::exception& e) {
+            std::fprintf(stderr, "vscan %s: error: %s\n", c.app->get_name().c_str(), e.what());
+            return 1;
+        }
     }
     return 1;
 }

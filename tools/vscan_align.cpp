@@ -219,14 +219,7 @@ Command add_align_command(CLI::App& app) {
                   "fractions of TARGET's bounding-box diagonal (default "
                   "0.06:0.3:0.1:30,0.02:0.06:0.03:30,0.008:0.02:0.01:20,0.003:0.008:0.004:15)");
     c->add_flag("--json", a->json, "Print JSON (transform, rmse, inlier_ratio, iterations, ...)");
-    return {c, [a] {
-                try {
-                    return run_align(*a);
-                } catch (const std::exception& e) {
-                    std::fprintf(stderr, "vscan align: error: %s\n", e.what());
-                    return 1;
-                }
-            }};
+    return {c, [a] { return run_align(*a); }};
 }
 
 }  // namespace vscan::cli

@@ -249,14 +249,7 @@ Command add_articulate_command(CLI::App& app) {
     c->add_flag("-q,--quiet", a->quiet, "No progress on stderr");
     add_articulate_options(c, a->config);
     add_nonrigid_refine_options(c, a->nonrigid);
-    return {c, [a] {
-                try {
-                    return run(*a);
-                } catch (const std::exception& e) {
-                    std::fprintf(stderr, "vscan articulate: error: %s\n", e.what());
-                    return 1;
-                }
-            }};
+    return {c, [a] { return run(*a); }};
 }
 
 }  // namespace vscan::cli

@@ -356,14 +356,7 @@ Command add_articulate_bench_command(CLI::App& app) {
         ->check(CLI::IsMember({"rigid", "nonrigid", "none"}));
     add_articulate_options(c, a->config);
     add_nonrigid_refine_options(c, a->nonrigid);
-    return {c, [a] {
-                try {
-                    return run(*a);
-                } catch (const std::exception& e) {
-                    std::fprintf(stderr, "vscan articulate-bench: error: %s\n", e.what());
-                    return 1;
-                }
-            }};
+    return {c, [a] { return run(*a); }};
 }
 
 }  // namespace vscan::cli

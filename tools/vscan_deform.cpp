@@ -394,14 +394,9 @@ Command add_deform_command(CLI::App& app) {
     add_camera_options(c, a->camera, "Depth target: ");
     add_nonrigid_options(c, a->config);
     return {c, [a] {
-                try {
-                    if (a->sequence.empty() == a->target.empty())
-                        throw std::invalid_argument("give either TARGET or --sequence DIR");
-                    return a->sequence.empty() ? run_pair(*a) : run_sequence(*a);
-                } catch (const std::exception& e) {
-                    std::fprintf(stderr, "vscan deform: error: %s\n", e.what());
-                    return 1;
-                }
+                if (a->sequence.empty() == a->target.empty())
+                    throw std::invalid_argument("give either TARGET or --sequence DIR");
+                return a->sequence.empty() ? run_pair(*a) : run_sequence(*a);
             }};
 }
 

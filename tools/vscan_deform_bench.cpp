@@ -293,14 +293,7 @@ Command add_deform_bench_command(CLI::App& app) {
     c->add_option("--dump", a->dump,
                   "Write each result, coloured by its per-vertex error (blue 0, red >= 2 %), here");
     c->add_option("--json", a->json, "Write the rows as JSON");
-    return {c, [a] {
-                try {
-                    return run_deform_bench(*a);
-                } catch (const std::exception& e) {
-                    std::fprintf(stderr, "vscan deform-bench: error: %s\n", e.what());
-                    return 1;
-                }
-            }};
+    return {c, [a] { return run_deform_bench(*a); }};
 }
 
 }  // namespace vscan::cli
