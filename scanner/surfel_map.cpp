@@ -230,10 +230,6 @@ void SurfelMap::integrate(const Frame& frame, const FramePyramid& pyramid,
 // The removed slots join the free list.
 void SurfelMap::remove_and_index(const LevelFrame& lf) {
     const int W = lf.W, H = lf.H;
-    const float fx = lf.fx, fy = lf.fy, cx = lf.cx, cy = lf.cy;
-    const Eigen::Isometry3f& T_cw = lf.T_cw;
-    const Eigen::Matrix3f& R_wc = lf.R_wc;
-    const float stable = config_.stable_confidence;
     const DepthImage& D = lf.L.depth;
     fill_empty(index_, lf.npix);
     for (auto& v : removed_) v.clear();
@@ -244,16 +240,16 @@ void SurfelMap::remove_and_index(const LevelFrame& lf) {
         for (size_t i = r.begin(); i != r.end(); ++i) {
             float& c = s_.confidence[i];
             if (c <= 0) continue;
-            if (c < stable && time_ - s_.created[i] > config_.unstable_window) {
+            if (c < config_.stable_confidence && time_ - s_.created[i] > config_.unstable_window) {
                 c = 0;
                 removed.push_back(uint32_t(i));
                 ++unstable_here;
                 continue;
             }
-            const Eigen::Vector3f p = T_cw * s_.position[i];
+            const Eigen::Vector3f p = lf.T_cw * s_.position[i];
             if (p.z() < config_.min_depth) continue;
-            const int u = int(std::lround(fx * p.x() / p.z() + cx));
-            const int v = int(std::lround(fy * p.y() / p.z() + cy));
+            const int u = int(std::lround(lf.fx * p.x() / p.z() + lf.cx));
+            const int v = int(std::lround(lf.fy * p.y() / p.z() + lf.cy));
             if (u < 0 || v < 0 || u >= W || v >= H) continue;
             const float dz = D(u, v);
             const float margin = config_.free_space_margin + 3.0f * axial_sigma(p.z());
@@ -269,7 +265,7 @@ void SurfelMap::remove_and_index(const LevelFrame& lf) {
                     continue;
                 }
             }
-            const Eigen::Vector3f n = R_wc.transpose() * s_.normal[i];
+            const Eigen::Vector3f n = lf.R_wc.transpose() * s_.normal[i];
             if (n.dot(p) >= 0) continue;  // seen from behind: not this view's surface
             atomic_min(index_[size_t(v) * W + u], make_key(p.z(), uint32_t(i)));
         }
@@ -304,24 +300,20 @@ void SurfelMap::cache_index_surfels(size_t npix) {
 // radius). The laterally nearest is its surfel; with none it is added.
 void SurfelMap::associate(const LevelFrame& lf) {
     const int W = lf.W, H = lf.H;
-    const PyramidLevel& L = lf.L;
-    const Eigen::Isometry3f& T_wc = lf.T_wc;
-    const Eigen::Matrix3f& R_wc = lf.R_wc;
-    const float max_d = config_.max_distance;
     action_.resize(lf.npix);
     tbb::parallel_for(tbb::blocked_range<int>(0, H, 4), [&](const tbb::blocked_range<int>& rows) {
         for (int v = rows.begin(); v != rows.end(); ++v) {
             for (int u = 0; u < W; ++u) {
                 const size_t pix = size_t(v) * W + u;
                 action_[pix] = kNothing;
-                const Eigen::Vector3f& pc = L.vertices(u, v);
-                const Eigen::Vector3f& nc = L.normals(u, v);
+                const Eigen::Vector3f& pc = lf.L.vertices(u, v);
+                const Eigen::Vector3f& nc = lf.L.normals(u, v);
                 if (!valid(pc) || !valid(nc) || pc.z() < config_.min_depth ||
                     pc.z() > config_.max_depth)
                     continue;
-                const Eigen::Vector3f p = T_wc * pc;
-                const Eigen::Vector3f n = R_wc * nc;
-                const float gate = max_d + 3.0f * axial_sigma(pc.z());
+                const Eigen::Vector3f p = lf.T_wc * pc;
+                const Eigen::Vector3f n = lf.R_wc * nc;
+                const float gate = config_.max_distance + 3.0f * axial_sigma(pc.z());
                 float best_lateral2 = std::numeric_limits<float>::infinity();
                 int32_t best = kAdd;
                 for (int y = std::max(v - 1, 0); y <= std::min(v + 1, H - 1); ++y) {
@@ -357,12 +349,6 @@ void SurfelMap::associate(const LevelFrame& lf) {
 // own index pixel: no conflicts, no atomics, deterministic.
 void SurfelMap::update_surfels(const LevelFrame& lf) {
     const int W = lf.W, H = lf.H;
-    const PyramidLevel& L = lf.L;
-    const Intrinsics& K = lf.K;
-    const Eigen::Isometry3f& T_wc = lf.T_wc;
-    const Eigen::Matrix3f& R_wc = lf.R_wc;
-    const bool has_color = lf.has_color;
-    const float f = lf.focal;
     const float cos_normal = std::cos(config_.max_normal_angle_deg * float(M_PI) / 180.0f);
     std::atomic<size_t> n_updated{0};
     tbb::parallel_for(tbb::blocked_range<int>(0, H, 4), [&](const tbb::blocked_range<int>& rows) {
@@ -378,16 +364,18 @@ void SurfelMap::update_surfels(const LevelFrame& lf) {
                 for (int y = std::max(v - 1, 0); y <= std::min(v + 1, H - 1); ++y) {
                     for (int x = std::max(u - 1, 0); x <= std::min(u + 1, W - 1); ++x) {
                         if (action_[size_t(y) * W + x] != int32_t(i)) continue;
-                        const Eigen::Vector3f& pc = L.vertices(x, y);
-                        const Eigen::Vector3f& nc = L.normals(x, y);
-                        const Eigen::Vector3f n = R_wc * nc;
+                        const Eigen::Vector3f& pc = lf.L.vertices(x, y);
+                        const Eigen::Vector3f& nc = lf.L.normals(x, y);
+                        const Eigen::Vector3f n = lf.R_wc * nc;
                         if (s_.normal[i].dot(n) <= cos_normal) continue;
-                        const float w = radial_weight(float(x), float(y), K, config_.radial_sigma);
+                        const float w =
+                            radial_weight(float(x), float(y), lf.K, config_.radial_sigma);
                         wsum += w;
-                        psum += w * (T_wc * pc);
+                        psum += w * (lf.T_wc * pc);
                         nsum += w * n;
-                        if (has_color) csum += w * lf.color_at(x, y);
-                        rmin = std::min(rmin, surfel_radius(pc, nc, f, config_.min_cos_view));
+                        if (lf.has_color) csum += w * lf.color_at(x, y);
+                        rmin =
+                            std::min(rmin, surfel_radius(pc, nc, lf.focal, config_.min_cos_view));
                     }
                 }
                 if (wsum <= 0) continue;
@@ -395,7 +383,7 @@ void SurfelMap::update_surfels(const LevelFrame& lf) {
                 const float inv = 1.0f / (c + wsum);
                 s_.position[i] = (c * s_.position[i] + psum) * inv;
                 s_.normal[i] = (c * s_.normal[i] + nsum).normalized();
-                if (has_color) {
+                if (lf.has_color) {
                     const Eigen::Vector3f col = (c * s_.color[i].cast<float>() + csum) * inv;
                     s_.color[i] = (col.array() + 0.5f).min(255.0f).cast<uint8_t>();
                 }
@@ -414,16 +402,9 @@ void SurfelMap::update_surfels(const LevelFrame& lf) {
 // pixel list is gathered in order, so slots do not depend on the schedule.
 void SurfelMap::add_surfels(const LevelFrame& lf) {
     const int W = lf.W;
-    const size_t npix = lf.npix;
-    const PyramidLevel& L = lf.L;
-    const Intrinsics& K = lf.K;
-    const Eigen::Isometry3f& T_wc = lf.T_wc;
-    const Eigen::Matrix3f& R_wc = lf.R_wc;
-    const bool has_color = lf.has_color;
-    const float f = lf.focal;
     add_pixels_.clear();
     if (growth_)  // the memory bound (Map::set_growth): without it nothing is added
-        for (size_t pix = 0; pix < npix; ++pix)
+        for (size_t pix = 0; pix < lf.npix; ++pix)
             if (action_[pix] == kAdd) add_pixels_.push_back(uint32_t(pix));
     const size_t n_add = add_pixels_.size();
     const size_t reuse = std::min(n_add, free_.size());
@@ -435,14 +416,14 @@ void SurfelMap::add_surfels(const LevelFrame& lf) {
             const size_t i = k < reuse ? free_[free_end - 1 - k] : first_new + (k - reuse);
             const uint32_t pix = add_pixels_[k];
             const int u = int(pix % uint32_t(W)), v = int(pix / uint32_t(W));
-            const Eigen::Vector3f& pc = L.vertices(u, v);
-            const Eigen::Vector3f& nc = L.normals(u, v);
-            s_.position[i] = T_wc * pc;
-            s_.normal[i] = R_wc * nc;
-            s_.radius[i] = surfel_radius(pc, nc, f, config_.min_cos_view);
-            s_.confidence[i] = radial_weight(float(u), float(v), K, config_.radial_sigma);
-            s_.color[i] = has_color ? Rgb8((lf.color_at(u, v).array() + 0.5f).cast<uint8_t>())
-                                    : Rgb8(200, 200, 200);
+            const Eigen::Vector3f& pc = lf.L.vertices(u, v);
+            const Eigen::Vector3f& nc = lf.L.normals(u, v);
+            s_.position[i] = lf.T_wc * pc;
+            s_.normal[i] = lf.R_wc * nc;
+            s_.radius[i] = surfel_radius(pc, nc, lf.focal, config_.min_cos_view);
+            s_.confidence[i] = radial_weight(float(u), float(v), lf.K, config_.radial_sigma);
+            s_.color[i] = lf.has_color ? Rgb8((lf.color_at(u, v).array() + 0.5f).cast<uint8_t>())
+                                       : Rgb8(200, 200, 200);
             s_.created[i] = s_.last_seen[i] = time_;
         }
     });
