@@ -1,6 +1,6 @@
 #pragma once
 /// @brief The camera options that `vscan scan` and `vscan eval --sequence` both take, and the
-/// SequenceOptions they make.
+/// SequenceOptions they make; the trackers' camera options and their sequence's camera.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -47,6 +47,15 @@ inline void add_camera_options(CLI::App* c, CameraArgs& a, const std::string& pr
                       " (default: detected from the directory name, else tum-fr1)");
     c->add_option("--depth-scale", a.depth_scale,
                   prefix + "Depth units per metre (TUM 5000, 7-Scenes 1000)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+}
+
+/// A tracker's --intrinsics (default: SEQ/camera.txt, see sequence_intrinsics) and --depth-scale.
+inline void add_tracker_camera_options(CLI::App* c, std::string& intrinsics, double& depth_scale) {
+    c->add_option("--intrinsics", intrinsics,
+                  "fx,fy,cx,cy[,width,height] (default: SEQ/camera.txt)");
+    c->add_option("--depth-scale", depth_scale, "Depth units per metre")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
 }

@@ -8,7 +8,6 @@
 #include <memory>
 #include <sstream>
 
-#include <tbb/global_control.h>
 #include <nlohmann/json.hpp>
 
 #include "io/file_util.hpp"
@@ -18,6 +17,7 @@
 #include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/progress.hpp"
+#include "tools/thread_options.hpp"
 #include "trackers/face/face_tracker.hpp"
 #include "trackers/face/synth_face.hpp"
 
@@ -72,10 +72,7 @@ struct FaceArgs {
 };
 
 int run_face(const FaceArgs& a) {
-    std::unique_ptr<tbb::global_control> threads;
-    if (a.threads > 0)
-        threads = std::make_unique<tbb::global_control>(
-            tbb::global_control::max_allowed_parallelism, size_t(a.threads));
+    const auto threads = limit_threads(a.threads);
     SequenceOptions so;
     so.depth_scale = a.depth_scale;
     so.max_frames = a.max_frames;
@@ -223,11 +220,7 @@ Command add_face_command(CLI::App& app) {
     c->add_option("--model-scale", a->model_scale, "Model units to metres (ICT: 0.01)")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
-    c->add_option("--intrinsics", a->intrinsics,
-                  "fx,fy,cx,cy[,width,height] (default: SEQ/camera.txt)");
-    c->add_option("--depth-scale", a->depth_scale, "Depth units per metre")
-        ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+    add_tracker_camera_options(c, a->intrinsics, a->depth_scale);
     c->add_option("--calibrate", a->calibrate,
                   "Frames to fit the identity weights on (0: neutral identity)")
         ->capture_default_str()
@@ -235,8 +228,7 @@ Command add_face_command(CLI::App& app) {
     c->add_option("--roi", a->roi, "x,y,width,height: look for the face only there");
     c->add_flag("--meshes", a->meshes, "Write model/<frame>.ply, the fitted face per frame");
     c->add_option("--max-frames", a->max_frames, "At most this many frames (-1: all)");
-    c->add_option("--threads", a->threads, "Worker threads (0: all cores)")
-        ->check(CLI::NonNegativeNumber);
+    add_threads_option(c, a->threads);
     c->add_flag("-q,--quiet", a->quiet, "No progress line");
     return {c, [a] { return run_face(*a); }};
 }

@@ -22,11 +22,10 @@
 #include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/progress.hpp"
+#include "tools/thread_options.hpp"
 #include "trackers/hand/hand_io.hpp"
 #include "trackers/hand/synth_hand.hpp"
 #include "trackers/hand/tracker.hpp"
-
-#include <tbb/global_control.h>
 
 namespace vscan::cli {
 namespace {
@@ -134,10 +133,7 @@ struct FrameRecord {
 };
 
 int run_hand(const HandArgs& a) {
-    std::unique_ptr<tbb::global_control> threads;
-    if (a.threads > 0)
-        threads = std::make_unique<tbb::global_control>(
-            tbb::global_control::max_allowed_parallelism, size_t(a.threads));
+    const auto threads = limit_threads(a.threads);
     // Everything that can be checked before work starts is checked here.
     SequenceOptions so;
     so.depth_scale = a.depth_scale;
@@ -410,11 +406,7 @@ Command add_hand_command(CLI::App& app) {
         ->required()
         ->check(CLI::ExistingDirectory);
     c->add_option("-o,--output", a->output, "Output directory")->required();
-    c->add_option("--intrinsics", a->intrinsics,
-                  "fx,fy,cx,cy[,width,height] (default: SEQ/camera.txt)");
-    c->add_option("--depth-scale", a->depth_scale, "Depth units per metre")
-        ->capture_default_str()
-        ->check(CLI::PositiveNumber);
+    add_tracker_camera_options(c, a->intrinsics, a->depth_scale);
     c->add_option("--model", a->model,
                   "Hand calibration in htrack's format (default: built-in hand)")
         ->check(CLI::ExistingFile);
@@ -432,8 +424,7 @@ Command add_hand_command(CLI::App& app) {
     c->add_flag("--no-meshes", a->no_meshes, "Do not write model/<frame>.ply");
     c->add_flag("--overlay", a->overlay,
                 "Write overlay/<frame>.png: the posed model drawn over the depth image");
-    c->add_option("--threads", a->threads, "Worker threads (0: all cores)")
-        ->check(CLI::NonNegativeNumber);
+    add_threads_option(c, a->threads);
     c->add_flag("-q,--quiet", a->quiet, "No progress line");
     return {c, [a] { return run_hand(*a); }};
 }

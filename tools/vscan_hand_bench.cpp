@@ -13,6 +13,7 @@
 
 #include "io/file_util.hpp"
 #include "tools/commands.hpp"
+#include "tools/thread_options.hpp"
 #include "trackers/hand/hand_io.hpp"
 #include "trackers/hand/synth_hand.hpp"
 #include "trackers/hand/tracker.hpp"
@@ -81,10 +82,11 @@ Command add_hand_bench_command(CLI::App& app) {
     c->add_flag("--calibrate", args->calibrate,
                 "Calibrate the hand's scale on the first 10 frames");
     c->add_option("--json", args->json, "Write the figures as JSON");
-    c->add_option("--threads", args->threads, "Worker threads (0: all cores)");
+    add_threads_option(c, args->threads);
     return {
         c, [args]() -> int {
             const auto& a = *args;
+            const auto threads = limit_threads(a.threads);
             using namespace vscan::hand;
             const HandGeometry truth_geometry =
                 (a.truth_model.empty() ? default_hand() : read_htrack_calibration(a.truth_model))

@@ -7,8 +7,6 @@
 #include <filesystem>
 #include <memory>
 
-#include <tbb/global_control.h>
-
 #include "datasets/evaluate.hpp"
 #include "io/camera.hpp"
 #include "io/file_util.hpp"
@@ -16,6 +14,7 @@
 #include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/progress.hpp"
+#include "tools/thread_options.hpp"
 
 namespace vscan::cli {
 namespace {
@@ -65,10 +64,7 @@ std::string progress_text(const scanner::FrameResult& r, size_t done, size_t tot
 }
 
 int run_scan(ScanArgs& a) {
-    std::unique_ptr<tbb::global_control> threads;
-    if (a.threads > 0)
-        threads = std::make_unique<tbb::global_control>(
-            tbb::global_control::max_allowed_parallelism, size_t(a.threads));
+    const auto threads = limit_threads(a.threads);
 
     SequenceOptions so;
     a.cam.apply(so);
@@ -202,8 +198,7 @@ Command add_scan_command(CLI::App& app) {
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     c->add_option("--frames", a->frames, "Number of frames (default: all)");
-    c->add_option("--threads", a->threads, "Worker threads (default: all cores)")
-        ->check(CLI::NonNegativeNumber);
+    add_threads_option(c, a->threads);
     c->add_option("--mesh-min-weight", a->options.mesh_min_weight,
                   "Marching cubes skips surface observed fewer times")
         ->capture_default_str();
