@@ -36,7 +36,7 @@ struct ProjectiveIcpConfig {
     float max_normal_angle_deg = 30.0f;        ///< normal-angle gate
     float huber_delta = 0.01f;                 ///< metres, robust weight on the residual
     /// Stop a level when |dx| (rad, m) falls below: 10 um / 10 urad, far under the sensor's
-    /// noise (1e-6 ran two more iterations a frame for the same ATE on all three benchmarks).
+    /// noise, so a tighter tolerance only costs iterations (docs/SCANNER.md).
     double tolerance = 1e-5;
     bool deterministic = true;  ///< result independent of the thread count
     /// Relative weight lambda of the photometric term (0: geometry only): E = sum rho(r_plane) +
@@ -48,8 +48,8 @@ struct ProjectiveIcpConfig {
     float color_weight = 0.0f;
     float color_huber_delta = 0.1f;  ///< intensity units: robust weight on r_photo
     /// The photometric term runs at levels <= this (0: the finest only). The finest level's
-    /// minimum is the answer; the coarse levels find the basin, and the term there only cost
-    /// time (fr1_rpy: the same ATE within 0.1 mm).
+    /// minimum is the answer; the coarse levels find the basin, and the term there only costs
+    /// time.
     int color_max_level = 0;
     /// Weights each point-to-plane row by the depth sensor's axial noise at depth z (of the
     /// model point, in the model camera: the measured depth would correlate the weight with
@@ -59,8 +59,7 @@ struct ProjectiveIcpConfig {
     float noise_weighting = 0.0f;
     /// The noise weighting applies at levels <= this (0: the finest only). The coarse levels
     /// find the motion with every point at full weight: far structure widens the basin of
-    /// convergence under fast rotation (fr1_rpy loses its way when the coarse levels are
-    /// weighted too).
+    /// convergence under fast rotation.
     int noise_max_level = 0;
 };
 

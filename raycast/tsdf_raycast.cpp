@@ -309,10 +309,10 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
         previous && previous->depth.width == K.width && previous->depth.height == K.height;
     // The range estimate: the previous prediction's surface seen from the new pose (nearest
     // point per pixel), and where none lands, the previous depth of the same pixel. Warped, the
-    // estimate follows depth edges and fast rotations: on fr1_rpy, 18 % of the rays missed the
-    // surface near the same pixel's previous depth and marched their whole range again (half of
-    // all march steps); warped, 4 % do (raycast 25.8 -> 19.5 ms a frame).
-    std::vector<float> range;  // 0.3 MB at level 1: its page faults cost ~0.1 ms a frame
+    // estimate follows depth edges and fast rotations, where the same pixel's previous depth
+    // would send many rays past the surface to march their whole range again (the figures:
+    // docs/BENCHMARKS.md, the range estimate warped into the new pose).
+    std::vector<float> range;  // kept small: its page faults show in the frame time
     if (use_previous) {
         range.assign(size_t(K.width) * size_t(K.height), std::numeric_limits<float>::infinity());
         const Eigen::Isometry3f T_cw = T_world_camera.cast<float>().inverse();

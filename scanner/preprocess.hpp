@@ -11,10 +11,9 @@ struct PreprocessConfig {
     int levels = 3;
     float bilateral_sigma_space = 4.5f;   ///< pixels (KinectFusion uses 4.5)
     float bilateral_sigma_depth = 0.03f;  ///< metres
-    /// Pixels; 0 turns the filter off. 2 (a 5x5 window): tracking runs at level 1, whose 2x2
-    /// averages smooth too; against 3 (7x7) the same ATE (synthetic 3.5 -> 3.4 mm, RedKitchen
-    /// 2.15 cm, fr1_rpy 2.14 -> 2.16 cm) with preprocessing 8 -> 5.5 ms a frame. Off: synthetic
-    /// 3.9 mm, and the noisier normals cost tracking iterations.
+    /// Pixels; 0 turns the filter off. 2 (a 5x5 window) is enough: tracking runs at level 1,
+    /// whose 2x2 averages smooth too, so a wider window costs time for the same accuracy, and
+    /// without the filter the noisier normals cost accuracy and iterations (docs/SCANNER.md).
     int bilateral_radius = 2;
     float min_depth = 0.2f, max_depth = 4.0f;
     float pyramid_depth_gate = 0.1f;  ///< metres: a 2x2 block only averages similar depths

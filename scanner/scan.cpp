@@ -197,7 +197,7 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
     ensure_writable_directory(options.output_dir);
     // The photometric term compares each depth pixel with the colour at the same pixel: where
     // the camera's colour is not registered to its depth (7-Scenes), it would track the
-    // misregistration (RedKitchen 2.30 -> 2.90 cm), so tracking there is geometric.
+    // misregistration, so tracking there is geometric (docs/SCANNER.md).
     ScanConfig config = requested;
     const bool photometric_off = !sequence.color_registered() && config.icp.color_weight > 0;
     if (photometric_off) config.icp.color_weight = 0;
