@@ -312,7 +312,7 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
     // estimate follows depth edges and fast rotations, where the same pixel's previous depth
     // would send many rays past the surface to march their whole range again (the figures:
     // docs/BENCHMARKS.md, the range estimate warped into the new pose).
-    std::vector<float> range;  // kept small: its page faults show in the frame time
+    std::vector<float> range;  // one float per ray (0.3 MB at level 1)
     if (use_previous) {
         range.assign(size_t(K.width) * size_t(K.height), std::numeric_limits<float>::infinity());
         const Eigen::Isometry3f T_cw = T_world_camera.cast<float>().inverse();
