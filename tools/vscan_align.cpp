@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "icp/kabsch.hpp"
 #include "icp/registration.hpp"
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
@@ -62,9 +63,7 @@ Eigen::Isometry3d read_transform(const std::string& path) {
     if ((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() > 1e-4 || R.determinant() < 0)
         throw std::runtime_error("'" + path + "': the 3x3 block is not a rotation");
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    // Re-orthonormalise: files carry 6-9 digits.
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    T.linear() = svd.matrixU() * svd.matrixV().transpose();
+    T.linear() = icp::closest_rotation(R);  // re-orthonormalised: files carry 6-9 digits
     T.translation() = M.topRightCorner<3, 1>();
     return T;
 }

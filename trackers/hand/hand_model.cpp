@@ -8,6 +8,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "icp/kabsch.hpp"
 #include "icp/se3.hpp"
 
 namespace vscan::hand {
@@ -423,9 +424,7 @@ HandGeometry read_htrack_calibration(const std::string& path) {
     }
     const double unit = 1e-3 * scale;  // calibration millimetres -> metres
     auto rest_of = [&](const Joint& j) {
-        Eigen::Matrix3d R = j.T.block<3, 3>(0, 0);
-        Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-        R = svd.matrixU() * svd.matrixV().transpose();  // the nearest rotation
+        const Eigen::Matrix3d R = icp::closest_rotation(j.T.block<3, 3>(0, 0));
         return make_frame(R, j.T.block<3, 1>(0, 3) * unit);
     };
     HandGeometry g;
