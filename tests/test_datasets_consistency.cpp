@@ -9,19 +9,12 @@
 #include "datasets/consistency.hpp"
 #include "io/sequence.hpp"
 #include "synth_cache.hpp"
+#include "test_cameras.hpp"
 
 namespace vscan {
 namespace {
 
-Intrinsics small_camera() {
-    Intrinsics K;
-    K.fx = K.fy = 100.0;
-    K.cx = 39.5;
-    K.cy = 29.5;
-    K.width = 80;
-    K.height = 60;
-    return K;
-}
+Intrinsics small_camera() { return test_util::pinhole(80, 60, 100); }
 
 /// Depth image of the plane z = plane_z (world) seen by a camera at T_world_camera.
 DepthImage plane_depth(const Intrinsics& K, const Eigen::Isometry3d& T_wc, double plane_z) {

@@ -14,6 +14,7 @@
 #include <tbb/task_arena.h>
 
 #include "icp/projective.hpp"
+#include "test_cameras.hpp"
 
 using namespace vscan;
 using namespace vscan::icp;
@@ -151,17 +152,7 @@ PointMap to_world(const PointMap& map, const Eigen::Isometry3d& T, bool is_norma
     return out;
 }
 
-Intrinsics kinect() {
-    Intrinsics K;
-    K.fx = 525.0;
-    K.fy = 525.0;
-    K.cx = 319.5;
-    K.cy = 239.5;
-    K.width = 640;
-    K.height = 480;
-    return K;
-}
-
+using test_util::kinect;
 /// A model (frame A, world frame) and a source pyramid (frame B, camera frame).
 struct Problem {
     Intrinsics K;

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "raycast/mesh_raycast.hpp"
+#include "test_cameras.hpp"
 
 namespace {
 
@@ -16,16 +17,7 @@ using vscan::TriMesh;
 using vscan::raycast::MeshScene;
 using Vec3 = Eigen::Vector3f;
 
-Intrinsics test_camera() {
-    Intrinsics K;
-    K.fx = 500;
-    K.fy = 500;
-    K.cx = 319.5;
-    K.cy = 239.5;
-    K.width = 640;
-    K.height = 480;
-    return K;
-}
+Intrinsics test_camera() { return vscan::test_util::pinhole(640, 480, 500); }
 
 TriMesh::VertexHandle add_vertex(TriMesh& m, const Vec3& p, const Vec3& n,
                                  const OpenMesh::Vec3uc& c) {

@@ -9,21 +9,14 @@
 
 #include "scanner/config_json.hpp"
 #include "scanner/scanner.hpp"
+#include "test_cameras.hpp"
 
 using namespace vscan;
 using namespace vscan::scanner;
 
 namespace {
 
-Intrinsics small_camera() {
-    Intrinsics K;
-    K.fx = K.fy = 100.0;
-    K.cx = 39.5;
-    K.cy = 29.5;
-    K.width = 80;
-    K.height = 60;
-    return K;
-}
+Intrinsics small_camera() { return test_util::pinhole(80, 60, 100); }
 
 struct Inner {
     int a = 1;

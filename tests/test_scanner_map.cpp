@@ -8,21 +8,14 @@
 #include "scanner/scanner.hpp"
 #include "scanner/tsdf_map.hpp"
 #include "temp_dir.hpp"
+#include "test_cameras.hpp"
 
 using namespace vscan;
 namespace fs = std::filesystem;
 
 namespace {
 
-Intrinsics camera() {
-    Intrinsics K;
-    K.fx = K.fy = 100;
-    K.cx = 63.5;
-    K.cy = 47.5;
-    K.width = 128;
-    K.height = 96;
-    return K;
-}
+Intrinsics camera() { return test_util::pinhole(128, 96, 100); }
 
 /// A slanted wall: depth 1.0 m at the left edge to 1.3 m at the right.
 Frame slanted_wall(const Intrinsics& K) {

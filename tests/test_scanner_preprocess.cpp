@@ -9,21 +9,14 @@
 #include <random>
 
 #include "scanner/preprocess.hpp"
+#include "test_cameras.hpp"
 
 using namespace vscan;
 using namespace vscan::scanner;
 
 namespace {
 
-Intrinsics kinect() {
-    Intrinsics K;
-    K.fx = 525.0;
-    K.fy = 525.0;
-    K.cx = 319.5;
-    K.cy = 239.5;
-    return K;
-}
-
+using test_util::kinect;
 /// Depth of the plane n . X = n . X0 (camera frame) along each pixel's ray, 0 where missed.
 DepthImage plane_depth(const Intrinsics& K, const Eigen::Vector3d& n, const Eigen::Vector3d& X0) {
     DepthImage d(K.width, K.height, 0.0f);

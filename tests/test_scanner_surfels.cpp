@@ -20,6 +20,7 @@
 #include "scanner/tsdf_map.hpp"
 #include "synth_cache.hpp"
 #include "temp_dir.hpp"
+#include "test_cameras.hpp"
 
 using namespace vscan;
 using scanner::SurfelMap;
@@ -27,15 +28,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-Intrinsics small_camera() {
-    Intrinsics K;
-    K.fx = K.fy = 50;
-    K.cx = 31.5;
-    K.cy = 23.5;
-    K.width = 64;
-    K.height = 48;
-    return K;
-}
+Intrinsics small_camera() { return test_util::pinhole(64, 48, 50); }
 
 /// A fronto-parallel wall at depth z, seen by K.
 Frame wall(const Intrinsics& K, float z) {

@@ -10,17 +10,12 @@
 
 #include "io/camera.hpp"
 #include "io/image.hpp"
+#include "test_cameras.hpp"
 
 namespace vscan::test {
 
 inline Intrinsics make_intrinsics(int width, int height, double f) {
-    Intrinsics K;
-    K.width = width;
-    K.height = height;
-    K.fx = K.fy = f;
-    K.cx = (width - 1) * 0.5;
-    K.cy = (height - 1) * 0.5;
-    return K;
+    return test_util::pinhole(width, height, f);
 }
 
 /// Camera-to-world pose at `eye` looking at `target` (z forward, y down, x right).
