@@ -58,6 +58,17 @@ Eigen::Vector3d any_perpendicular(const Eigen::Vector3d& u) {
     return u.cross(v).normalized();
 }
 
+/// A skin-coloured vertex at p with normal n (world frame), recorded as moving with `bone`.
+TriMesh::VertexHandle add_skin_vertex(TriMesh& mesh, const Eigen::Vector3d& p,
+                                      const Eigen::Vector3d& n, std::vector<int>* vertex_bone,
+                                      int bone) {
+    const auto h = mesh.add_vertex(TriMesh::Point(float(p.x()), float(p.y()), float(p.z())));
+    mesh.set_normal(h, TriMesh::Normal(float(n.x()), float(n.y()), float(n.z())));
+    mesh.set_color(h, TriMesh::Color(222, 180, 150));
+    if (vertex_bone) vertex_bone->push_back(bone);
+    return h;
+}
+
 /// Adds the tessellated sphere-swept pill from (a, ra) to (b, rb) to the mesh; `frame` places it.
 void add_pill(TriMesh& mesh, const Eigen::Isometry3d& frame, const Eigen::Vector3d& a,
               const Eigen::Vector3d& b, double ra, double rb, int detail,
@@ -81,13 +92,7 @@ void add_pill(TriMesh& mesh, const Eigen::Isometry3d& frame, const Eigen::Vector
                 u * std::sin(lat) + std::cos(lat) * (std::cos(phi) * e1 + std::sin(phi) * e2);
             const Eigen::Vector3d p =
                 which == 0 ? Eigen::Vector3d(a + ra * n) : Eigen::Vector3d(b + rb * n);
-            const Eigen::Vector3d pw = frame * p, nw = frame.linear() * n;
-            const auto h =
-                mesh.add_vertex(TriMesh::Point(float(pw.x()), float(pw.y()), float(pw.z())));
-            mesh.set_normal(h, TriMesh::Normal(float(nw.x()), float(nw.y()), float(nw.z())));
-            mesh.set_color(h, TriMesh::Color(222, 180, 150));
-            v.push_back(h);
-            if (vertex_bone) vertex_bone->push_back(bone);
+            v.push_back(add_skin_vertex(mesh, frame * p, frame.linear() * n, vertex_bone, bone));
         }
     const int nr = int(rings.size());
     for (int r = 0; r + 1 < nr; ++r)
@@ -112,13 +117,8 @@ void add_quad_face(TriMesh& mesh, const Eigen::Isometry3d& frame,
             const double s = double(i) / n, t = double(j) / n;
             const Eigen::Vector3d p =
                 (1 - t) * ((1 - s) * c[0] + s * c[1]) + t * ((1 - s) * c[3] + s * c[2]) + offset;
-            const Eigen::Vector3d pw = frame * p, nw = frame.linear() * normal;
-            const auto h =
-                mesh.add_vertex(TriMesh::Point(float(pw.x()), float(pw.y()), float(pw.z())));
-            mesh.set_normal(h, TriMesh::Normal(float(nw.x()), float(nw.y()), float(nw.z())));
-            mesh.set_color(h, TriMesh::Color(222, 180, 150));
-            v.push_back(h);
-            if (vertex_bone) vertex_bone->push_back(bone);
+            v.push_back(
+                add_skin_vertex(mesh, frame * p, frame.linear() * normal, vertex_bone, bone));
         }
     for (int j = 0; j < n; ++j)
         for (int i = 0; i < n; ++i) {

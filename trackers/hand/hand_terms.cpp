@@ -53,6 +53,25 @@ void for_each_finger_pair(const HandModel& hand, const Fn& fn) {
         }
 }
 
+/// The closest points of two primitives' axes (at parameters s, t along them) and the swept
+/// radii there: the pills overlap by ra + rb - |ca - cb|.
+struct AxisContact {
+    double s = 0, t = 0, ra = 0, rb = 0;
+    Eigen::Vector3d ca, cb;
+};
+
+AxisContact axis_contact(const HandModel& hand, const Primitive& A, const Primitive& B) {
+    const Eigen::Vector3d a0 = hand.world(A.bone, A.a), a1 = hand.world(A.bone, A.b);
+    const Eigen::Vector3d b0 = hand.world(B.bone, B.a), b1 = hand.world(B.bone, B.b);
+    AxisContact c;
+    closest_segments(a0, a1, b0, b1, c.s, c.t);
+    c.ra = A.ra + c.s * (A.rb - A.ra);
+    c.rb = B.ra + c.t * (B.rb - B.ra);
+    c.ca = a0 + c.s * (a1 - a0);
+    c.cb = b0 + c.t * (b1 - b0);
+    return c;
+}
+
 }  // namespace
 
 void CollisionTerm::declare(const icp::Model& model, icp::SparsityPattern& pattern) const {
@@ -68,15 +87,10 @@ void CollisionTerm::update(const icp::Model& model) {
     const HandModel& hand = as_hand(model);
     contacts_.clear();
     for_each_finger_pair(hand, [&](const Primitive& A, const Primitive& B) {
-        const Eigen::Vector3d a0 = hand.world(A.bone, A.a), a1 = hand.world(A.bone, A.b);
-        const Eigen::Vector3d b0 = hand.world(B.bone, B.a), b1 = hand.world(B.bone, B.b);
-        double s, t;
-        closest_segments(a0, a1, b0, b1, s, t);
-        const double ra = A.ra + s * (A.rb - A.ra), rb = B.ra + t * (B.rb - B.ra);
-        const Eigen::Vector3d ca = a0 + s * (a1 - a0), cb = b0 + t * (b1 - b0);
-        if ((ca - cb).norm() >= ra + rb + margin_) return;
-        contacts_.push_back(
-            {A.bone, B.bone, A.a + s * (A.b - A.a), B.a + t * (B.b - B.a), ra + rb + margin_});
+        const AxisContact c = axis_contact(hand, A, B);
+        if ((c.ca - c.cb).norm() >= c.ra + c.rb + margin_) return;
+        contacts_.push_back({A.bone, B.bone, A.a + c.s * (A.b - A.a), B.a + c.t * (B.b - B.a),
+                             c.ra + c.rb + margin_});
     });
 }
 
@@ -141,12 +155,8 @@ icp::TermReport CollisionTerm::report(const icp::Model& model) const {
 double CollisionTerm::max_penetration(const HandModel& hand) {
     double worst = -std::numeric_limits<double>::infinity();
     for_each_finger_pair(hand, [&](const Primitive& A, const Primitive& B) {
-        const Eigen::Vector3d a0 = hand.world(A.bone, A.a), a1 = hand.world(A.bone, A.b);
-        const Eigen::Vector3d b0 = hand.world(B.bone, B.a), b1 = hand.world(B.bone, B.b);
-        double s, t;
-        closest_segments(a0, a1, b0, b1, s, t);
-        const double ra = A.ra + s * (A.rb - A.ra), rb = B.ra + t * (B.rb - B.ra);
-        worst = std::max(worst, ra + rb - ((a0 + s * (a1 - a0)) - (b0 + t * (b1 - b0))).norm());
+        const AxisContact c = axis_contact(hand, A, B);
+        worst = std::max(worst, c.ra + c.rb - (c.ca - c.cb).norm());
     });
     return worst;
 }
