@@ -152,43 +152,16 @@ struct LeafBits {
     }
 };
 
-/// Marks, for one thread and a run of rows, the cells that each pixel's band segment crosses,
-/// skipping the segments whose cells the previous pixels marked already.
+/// Marks one thread's cells, for a run of rows: the cells of each band segment, in the bitmap
+/// where they fall in the box, else on the list.
 class BandMarker {
   public:
     BandMarker(LeafBits& bits, const LeafBox& box)
         : bits_(bits), words_(bits.words.data()), box_(box) {}
 
-    /// A new image row: the previous pixel's segment is no longer a neighbour.
-    void start_row() { last_a_ = last_b_ = Eigen::Vector3i(INT_MIN, 0, 0); }
-
-    /// Marks the cells of the segment a -> b (leaf-grid units).
-    void mark(const Eigen::Vector3f& a, const Eigen::Vector3f& b) {
-        const Eigen::Vector3i ca(ifloor(a.x()), ifloor(a.y()), ifloor(a.z()));
-        const Eigen::Vector3i cb(ifloor(b.x()), ifloor(b.y()), ifloor(b.z()));
-        const int axes = int(ca.x() != cb.x()) + int(ca.y() != cb.y()) + int(ca.z() != cb.z());
-        if (axes <= 1) {
-            mark_line(ca, cb);
-        } else {
-            last_a_.x() = INT_MIN;
-            const Eigen::Vector3i lo = ca.cwiseMin(cb), hi = ca.cwiseMax(cb);
-            if (lo == marked_lo_ && hi == marked_hi_) return;
-            if (all_marked(lo, hi)) {
-                marked_lo_ = lo;
-                marked_hi_ = hi;
-                return;
-            }
-            leaf_dda(a, b, [this](const Eigen::Vector3i& c) { visit(c); });
-        }
-    }
-
-  private:
-    /// End cells that differ along one axis at most: every segment between them crosses
-    /// exactly the cells in between, as the last pixel's did if its end cells were the same.
+    /// End cells ca, cb that differ along one axis at most: every segment between them crosses
+    /// exactly the cells in between.
     void mark_line(const Eigen::Vector3i& ca, const Eigen::Vector3i& cb) {
-        if (ca == last_a_ && cb == last_b_) return;
-        last_a_ = ca;
-        last_b_ = cb;
         int k = 0;
         while (k < 2 && ca[k] == cb[k]) ++k;
         const int step = cb[k] >= ca[k] ? 1 : -1;
@@ -199,6 +172,21 @@ class BandMarker {
         }
     }
 
+    /// The segment a -> b (leaf-grid units) with end cells ca, cb that differ along two axes or
+    /// three, by DDA, unless its end cells' box is all marked already.
+    void mark_segment(const Eigen::Vector3f& a, const Eigen::Vector3f& b, const Eigen::Vector3i& ca,
+                      const Eigen::Vector3i& cb) {
+        const Eigen::Vector3i lo = ca.cwiseMin(cb), hi = ca.cwiseMax(cb);
+        if (lo == marked_lo_ && hi == marked_hi_) return;
+        if (all_marked(lo, hi)) {
+            marked_lo_ = lo;
+            marked_hi_ = hi;
+            return;
+        }
+        leaf_dda(a, b, [this](const Eigen::Vector3i& c) { visit(c); });
+    }
+
+  private:
     /// Marks cell c: its bit in the box, else its origin on the list outside.
     void visit(const Eigen::Vector3i& c) {
         const Eigen::Vector3i r = c - box_.lo;
@@ -237,8 +225,7 @@ class BandMarker {
     uint64_t* words_;
     const LeafBox& box_;
     RecentLeaves recent_;  // removes most duplicates of the list
-    // The end cells of the row's last line, and the last box found all marked: repeats skip.
-    Eigen::Vector3i last_a_ = Eigen::Vector3i(INT_MIN, 0, 0), last_b_ = last_a_;
+    // The last box found all marked: a repeat skips the check.
     Eigen::Vector3i marked_lo_ = Eigen::Vector3i(INT_MIN, 0, 0), marked_hi_ = marked_lo_;
 };
 
@@ -250,14 +237,26 @@ void mark_row(const DepthImage& depth, int v, const Intrinsics& K, const LeafRay
     const Eigen::Vector3f ray0 =
         rays.R * Eigen::Vector3f(float(-K.cx / K.fx), float((v - K.cy) / K.fy), 1.0f) *
         rays.to_leaf;
-    marker.start_row();
+    // The end cells of the last line marked: a pixel with the same ones crosses the same cells.
+    Eigen::Vector3i last_a(INT_MIN, 0, 0), last_b(INT_MIN, 0, 0);
     for (int u = 0; u < depth.width; ++u) {
         const float d = drow[u];
         if (!depth_in_range(d, cfg)) continue;
         const Eigen::Vector3f ray = ray0 + float(u) * rays.ray_du;
         const Eigen::Vector3f a = rays.base + ray * std::max(d - cfg.truncation, 0.0f);
         const Eigen::Vector3f b = rays.base + ray * (d + cfg.truncation);
-        marker.mark(a, b);
+        const Eigen::Vector3i ca(ifloor(a.x()), ifloor(a.y()), ifloor(a.z()));
+        const Eigen::Vector3i cb(ifloor(b.x()), ifloor(b.y()), ifloor(b.z()));
+        const int axes = int(ca.x() != cb.x()) + int(ca.y() != cb.y()) + int(ca.z() != cb.z());
+        if (axes <= 1) {
+            if (ca == last_a && cb == last_b) continue;
+            last_a = ca;
+            last_b = cb;
+            marker.mark_line(ca, cb);
+        } else {
+            last_a.x() = INT_MIN;
+            marker.mark_segment(a, b, ca, cb);
+        }
     }
 }
 
