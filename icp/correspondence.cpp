@@ -1,21 +1,12 @@
 #include "icp/correspondence.hpp"
 
-#include <nanoflann.hpp>
+#include "icp/kdtree.hpp"
 
 namespace vscan::icp {
 namespace {
 
-struct CloudAdaptor {
-    const std::vector<Eigen::Vector3f>* points = nullptr;
-    [[nodiscard]] size_t kdtree_get_point_count() const { return points->size(); }
-    [[nodiscard]] float kdtree_get_pt(size_t i, size_t dim) const { return (*points)[i][int(dim)]; }
-    template <class Box>
-    bool kdtree_get_bbox(Box&) const {
-        return false;
-    }
-};
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>,
-                                                 CloudAdaptor, 3, unsigned>;
+using CloudAdaptor = VectorAdaptor<Eigen::Vector3f>;
+using Tree = KdTree<Eigen::Vector3f>;
 
 /// Nearest neighbour within a radius: the search starts with the gate as its worst distance,
 /// so subtrees beyond the gate are never visited (a far outlier costs a few nodes, not a

@@ -10,7 +10,8 @@
 #include <embree3/rtcore.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
-#include <nanoflann.hpp>
+
+#include "icp/kdtree.hpp"
 
 namespace vscan::raycast {
 namespace {
@@ -56,19 +57,7 @@ struct Geometry {
     }
 };
 
-// nanoflann adaptor over the vertices that belong to a triangle.
-struct VertexCloud {
-    std::vector<Vec3> points;
-    [[nodiscard]] size_t kdtree_get_point_count() const { return points.size(); }
-    [[nodiscard]] float kdtree_get_pt(size_t i, size_t dim) const { return points[i][int(dim)]; }
-    template <class Box>
-    bool kdtree_get_bbox(Box&) const {
-        return false;
-    }
-};
-using VertexTree =
-    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, VertexCloud>,
-                                        VertexCloud, 3, uint32_t>;
+using VertexTree = icp::KdTree<Vec3>;
 
 }  // namespace
 
@@ -78,7 +67,9 @@ struct MeshScene::Impl : Geometry {
     RTCScene scene = nullptr;
     // Built on the first closest-point query (rendering never needs it).
     std::once_flag tree_once;
-    VertexCloud cloud;
+    // The vertices that belong to a triangle, and the tree over them.
+    std::vector<Vec3> tree_points;
+    icp::VectorAdaptor<Vec3> cloud{&tree_points};
     std::unique_ptr<VertexTree> tree;
 
     const VertexTree& vertex_tree() {
@@ -87,7 +78,7 @@ struct MeshScene::Impl : Geometry {
             for (const auto& t : tris)
                 for (int k = 0; k < 3; ++k) used[t[k]] = 1;
             for (size_t i = 0; i < positions.size(); ++i)
-                if (used[i]) cloud.points.push_back(positions[i]);
+                if (used[i]) tree_points.push_back(positions[i]);
             tree = std::make_unique<VertexTree>(3, cloud,
                                                 nanoflann::KDTreeSingleIndexAdaptorParams(16));
         });

@@ -9,6 +9,7 @@
 #include <tbb/parallel_for.h>
 #include <nanoflann.hpp>
 
+#include "icp/kdtree.hpp"
 #include "icp/se3.hpp"
 
 namespace vscan::articulate {
@@ -57,18 +58,8 @@ std::vector<Eigen::Isometry3d> sample_motions(const Shape& source, const Shape& 
 
 namespace {
 
-struct Points6Adaptor {
-    const std::vector<Vector6d>* points = nullptr;
-    [[nodiscard]] size_t kdtree_get_point_count() const { return points->size(); }
-    [[nodiscard]] double kdtree_get_pt(size_t i, size_t d) const { return (*points)[i][int(d)]; }
-    template <class B>
-    bool kdtree_get_bbox(B&) const {
-        return false;
-    }
-};
-using Tree6 =
-    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Points6Adaptor>,
-                                        Points6Adaptor, 6, unsigned>;
+using Points6Adaptor = icp::VectorAdaptor<Vector6d>;
+using Tree6 = icp::KdTree<Vector6d>;
 
 }  // namespace
 
