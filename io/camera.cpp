@@ -5,7 +5,11 @@
 #include <cctype>
 #include <charconv>
 #include <cmath>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
+
+#include "io/file_util.hpp"
 
 namespace vscan {
 
@@ -183,6 +187,22 @@ Intrinsics parse_intrinsics(std::string_view text, int width, int height) {
     k.width = width;
     k.height = height;
     return k;
+}
+
+void write_camera_file(const std::string& path, const Intrinsics& K) {
+    std::ostringstream text;
+    text << K.fx << ' ' << K.fy << ' ' << K.cx << ' ' << K.cy << ' ' << K.width << ' ' << K.height
+         << '\n';
+    write_file_atomically(path, text.str());
+}
+
+std::optional<Intrinsics> read_camera_file(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) return std::nullopt;
+    Intrinsics K;
+    if (!(in >> K.fx >> K.fy >> K.cx >> K.cy >> K.width >> K.height) || !K.is_valid())
+        throw std::runtime_error(path + ":1: expected `fx fy cx cy width height`");
+    return K;
 }
 
 }  // namespace vscan

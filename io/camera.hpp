@@ -1,6 +1,6 @@
 #pragma once
-/// @brief Camera presets (tum-fr1, icl-nuim, ...) and intrinsics parsed from text; the pinhole
-/// type itself is io/intrinsics.hpp.
+/// @brief Camera presets (tum-fr1, icl-nuim, ...), intrinsics parsed from text and the camera
+/// file of the trackers' sequences; the pinhole type itself is io/intrinsics.hpp.
 #include <optional>
 #include <string>
 #include <string_view>
@@ -25,5 +25,12 @@ inline constexpr int kMaxImageSide = 16384;
 /// throws std::invalid_argument naming the value on bad input (non-numbers, NaN / inf,
 /// non-positive focal lengths, a size that is not a whole number in 1..kMaxImageSide).
 Intrinsics parse_intrinsics(std::string_view text, int width = 640, int height = 480);
+
+/// The camera file a synthetic tracker sequence carries (SEQ/camera.txt, written by
+/// `vscan synth-hand` and `vscan synth-face`): `fx fy cx cy width height` on one line.
+void write_camera_file(const std::string& path, const Intrinsics& K);
+/// Reads it; std::runtime_error naming the file and line when it is not a valid camera. A file
+/// that cannot be opened returns nothing (the caller says what else would have done).
+[[nodiscard]] std::optional<Intrinsics> read_camera_file(const std::string& path);
 
 }  // namespace vscan

@@ -429,12 +429,11 @@ TumSequenceWriter::TumSequenceWriter(const std::string& directory, double depth_
                                     " must be positive");
     }
     ensure_writable_directory(directory_);
-    ensure_writable_directory((fs::path(directory_) / "rgb").string());
     ensure_writable_directory((fs::path(directory_) / "depth").string());
 }
 
-void TumSequenceWriter::write_frame(double timestamp, const DepthImage& depth,
-                                    const ColorImage& color) {
+std::string TumSequenceWriter::write_frame(double timestamp, const DepthImage& depth,
+                                           const ColorImage& color) {
     if (!color.empty() && (color.width != depth.width || color.height != depth.height)) {
         throw std::invalid_argument("colour image " + size_text(color.width, color.height) +
                                     " and depth image " + size_text(depth.width, depth.height) +
@@ -447,10 +446,12 @@ void TumSequenceWriter::write_frame(double timestamp, const DepthImage& depth,
     write_png16((dir / depth_file).string(), depth_to_raw(depth, depth_scale_));
     depth_.emplace_back(timestamp, depth_file);
     if (!color.empty()) {
+        if (rgb_.empty()) ensure_writable_directory((dir / "rgb").string());
         const std::string rgb_file = "rgb/" + name;
         write_rgb_png((dir / rgb_file).string(), color);
         rgb_.emplace_back(timestamp, rgb_file);
     }
+    return name;
 }
 
 void TumSequenceWriter::finish(const Trajectory& groundtruth) {
@@ -458,7 +459,8 @@ void TumSequenceWriter::finish(const Trajectory& groundtruth) {
     std::stable_sort(rgb_.begin(), rgb_.end(), by_time);
     std::stable_sort(depth_.begin(), depth_.end(), by_time);
     const fs::path dir(directory_);
-    write_file_atomically((dir / "rgb.txt").string(), file_list_text("color images", rgb_));
+    if (!rgb_.empty())
+        write_file_atomically((dir / "rgb.txt").string(), file_list_text("color images", rgb_));
     write_file_atomically((dir / "depth.txt").string(), file_list_text("depth maps", depth_));
     if (!groundtruth.empty()) write_trajectory((dir / "groundtruth.txt").string(), groundtruth);
 }

@@ -52,8 +52,8 @@ struct StampedFile {
 /// A TUM-format sequence: uses associations.txt when present (`t_rgb rgb_file t_depth
 /// depth_file`; a file written as `depth rgb` is recognised by its paths), else associates
 /// rgb.txt and depth.txt as associate.py does (no rgb.txt, or one without entries, gives a
-/// depth-only sequence with empty colour). camera_name() is "custom" (options.intrinsics), the preset
-/// name (options.camera), "<preset> (detected)" (directory name) or "tum-fr1 (default)".
+/// depth-only sequence with empty colour). camera_name() is "custom" (options.intrinsics), the
+/// preset name (options.camera), "<preset> (detected)" (directory name) or "tum-fr1 (default)".
 /// first_frame / max_frames select a range; Frame::index counts from the first selected frame.
 /// groundtruth.txt is loaded when present. Throws std::runtime_error naming the directory, file
 /// or line on bad input (missing directory or list files, garbage lines, no matching stamps).
@@ -126,14 +126,18 @@ class Prefetcher {
 };
 
 /// Writes a TUM-format sequence (rgb/ and depth/ as PNG at `depth_scale`, rgb.txt, depth.txt)
-/// — used by the synthetic generator. `write_frame` may be called from one thread at a time.
-/// Images are named by the stamp with 6 decimals; an empty colour image writes depth only;
-/// depth that is invalid or does not fit in 16 bits at `depth_scale` is written as 0.
+/// — used by the synthetic generators. `write_frame` may be called from one thread at a time.
+/// Images are named by the stamp with 6 decimals; an empty colour image writes depth only (a
+/// sequence without colour has no rgb/ and no rgb.txt); depth that is invalid or does not fit
+/// in 16 bits at `depth_scale` is written as 0.
 class TumSequenceWriter {
   public:
     TumSequenceWriter(const std::string& directory, double depth_scale = 5000.0);
-    void write_frame(double timestamp, const DepthImage& depth, const ColorImage& color);
-    /// Writes rgb.txt, depth.txt (and groundtruth.txt when given) atomically.
+    /// Returns the frame's file name ("<stamp>.png", in depth/ and rgb/), for files a caller
+    /// keeps beside them (the hand sequences' mask/).
+    std::string write_frame(double timestamp, const DepthImage& depth, const ColorImage& color);
+    /// Writes depth.txt, rgb.txt when there is colour, and groundtruth.txt when given,
+    /// atomically.
     void finish(const Trajectory& groundtruth = {});
 
   private:

@@ -65,16 +65,12 @@ inline void add_tracker_camera_options(CLI::App* c, std::string& intrinsics, dou
 /// file or the sequence when neither gives a valid camera.
 inline Intrinsics sequence_intrinsics(const std::string& sequence, const std::string& intrinsics) {
     if (!intrinsics.empty()) return parse_intrinsics(intrinsics);
-    const std::string path = (std::filesystem::path(sequence) / "camera.txt").string();
-    std::ifstream in(path);
-    if (!in)
+    const auto K = read_camera_file((std::filesystem::path(sequence) / "camera.txt").string());
+    if (!K)
         throw std::runtime_error("no intrinsics for '" + sequence +
                                  "': give --intrinsics fx,fy,cx,cy,w,h (or put `fx fy cx cy w h` "
                                  "in its camera.txt)");
-    Intrinsics K;
-    if (!(in >> K.fx >> K.fy >> K.cx >> K.cy >> K.width >> K.height) || !K.is_valid())
-        throw std::runtime_error(path + ":1: expected `fx fy cx cy width height`");
-    return K;
+    return *K;
 }
 
 }  // namespace vscan::cli

@@ -9,6 +9,7 @@
 #include "io/file_util.hpp"
 #include "io/image_io.hpp"
 #include "io/mesh_io.hpp"
+#include "io/sequence.hpp"
 #include "io/trajectory.hpp"
 #include "raycast/mesh_raycast.hpp"
 
@@ -142,13 +143,9 @@ CoefficientTrack read_coefficients_csv(const std::string& path) {
 void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
                          const FaceSynthConfig& config, bool meshes,
                          const std::function<void(int, int)>& progress) {
-    ensure_writable_directory(directory + "/depth");
-    ensure_writable_directory(directory + "/rgb");
+    TumSequenceWriter writer(directory, 5000.0);
     if (meshes) ensure_writable_directory(directory + "/gt_mesh");
     const auto states = synth_face_motion(rig, config);
-    std::ostringstream depth_list, rgb_list;
-    depth_list << "# depth maps\n# file: synthetic face (vscan synth-face)\n# timestamp filename\n";
-    rgb_list << "# color images\n# file: synthetic face (vscan synth-face)\n# timestamp filename\n";
     Trajectory gt;
     CoefficientTrack coeffs;
     coeffs.names = rig.names;
@@ -156,29 +153,20 @@ void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
         const double stamp = config.start_time + n / config.fps;
         const FaceSynthFrame f = render_face(rig, states[size_t(n)], config.K, config.noise,
                                              datasets::frame_seed(config.seed, n));
-        char name[64];
-        std::snprintf(name, sizeof name, "%.6f.png", stamp);
-        write_png16(directory + "/depth/" + name, depth_to_raw(f.depth, 5000.0));
-        write_rgb_png(directory + "/rgb/" + name, f.color);
-        depth_list << std::fixed << stamp << " depth/" << name << "\n";
-        rgb_list << std::fixed << stamp << " rgb/" << name << "\n";
+        writer.write_frame(stamp, f.depth, f.color);
         gt.push_back({stamp, states[size_t(n)].pose});
         coeffs.timestamps.push_back(stamp);
         coeffs.states.push_back(states[size_t(n)]);
         if (meshes) {
+            char name[64];
             std::snprintf(name, sizeof name, "%.6f.ply", stamp);
             write_ply(directory + "/gt_mesh/" + name, face_mesh(rig, states[size_t(n)]));
         }
         if (progress) progress(n + 1, int(states.size()));
     }
-    write_file_atomically(directory + "/depth.txt", depth_list.str());
-    write_file_atomically(directory + "/rgb.txt", rgb_list.str());
-    write_trajectory(directory + "/groundtruth.txt", gt);
+    writer.finish(gt);
     write_coefficients_csv(directory + "/groundtruth_coefficients.csv", coeffs);
-    std::ostringstream cam;
-    cam << config.K.fx << ' ' << config.K.fy << ' ' << config.K.cx << ' ' << config.K.cy << ' '
-        << config.K.width << ' ' << config.K.height << '\n';
-    write_file_atomically(directory + "/camera.txt", cam.str());
+    write_camera_file(directory + "/camera.txt", config.K);
 }
 
 }  // namespace vscan::face

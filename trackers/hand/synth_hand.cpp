@@ -9,6 +9,7 @@
 
 #include "io/file_util.hpp"
 #include "io/image_io.hpp"
+#include "io/sequence.hpp"
 #include "raycast/mesh_raycast.hpp"
 
 namespace vscan::hand {
@@ -120,14 +121,10 @@ HandSynthFrame render_hand(const HandGeometry& geometry, const HandPose& pose, c
 HandSynthSummary write_hand_sequence(const std::string& directory, const HandGeometry& geometry,
                                      const HandSynthConfig& config,
                                      const std::function<void(int, int)>& progress) {
-    namespace fs = std::filesystem;
     const auto t0 = std::chrono::steady_clock::now();
-    ensure_writable_directory(directory);
-    ensure_writable_directory(directory + "/depth");
+    TumSequenceWriter writer(directory, 5000.0);  // depth only, no colour
     ensure_writable_directory(directory + "/mask");
     const auto poses = synth_hand_motion(geometry, config);
-    std::ostringstream list;
-    list << "# depth maps\n# file: synthetic hand (vscan synth-hand)\n# timestamp filename\n";
     PoseTrack gt_poses;
     JointTrack gt_joints;
     HandSynthSummary summary;
@@ -135,11 +132,8 @@ HandSynthSummary write_hand_sequence(const std::string& directory, const HandGeo
         const double stamp = config.start_time + k / config.fps;
         const HandSynthFrame f = render_hand(geometry, poses[size_t(k)], config.K, config.noise,
                                              datasets::frame_seed(config.seed, k));
-        char name[64];
-        std::snprintf(name, sizeof name, "%.6f.png", stamp);
-        write_png16(directory + "/depth/" + name, depth_to_raw(f.depth, 5000.0));
+        const std::string name = writer.write_frame(stamp, f.depth, ColorImage{});
         write_mask(directory + "/mask/" + name, f.mask);
-        list << std::fixed << stamp << " depth/" << name << "\n";
         gt_poses.timestamps.push_back(stamp);
         gt_poses.poses.push_back(f.pose);
         gt_joints.timestamps.push_back(stamp);
@@ -150,16 +144,12 @@ HandSynthSummary write_hand_sequence(const std::string& directory, const HandGeo
         ++summary.frames;
         if (progress) progress(k + 1, int(poses.size()));
     }
-    write_file_atomically(directory + "/depth.txt", list.str());
+    writer.finish();
     write_poses_csv(directory + "/groundtruth_poses.csv", gt_poses);
     write_joints_csv(directory + "/groundtruth_joints.csv", gt_joints);
-    std::ostringstream cam;
-    cam << config.K.fx << ' ' << config.K.fy << ' ' << config.K.cx << ' ' << config.K.cy << ' '
-        << config.K.width << ' ' << config.K.height << '\n';
-    write_file_atomically(directory + "/camera.txt", cam.str());
+    write_camera_file(directory + "/camera.txt", config.K);
     if (summary.frames) summary.hand_pixels /= summary.frames;
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    (void)fs::path();
     return summary;
 }
 
