@@ -1,10 +1,7 @@
 file(GLOB VSCAN_ICP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(vscan_icp ${VSCAN_ICP_SOURCES})
-# The core needs io's types only. test_icp_flow and test_icp_registration read their inputs
-# through io but link vscan_icp alone (tests/CMakeLists.txt), so io stays on the link line of
-# what links the core, though not on its compile line.
-target_link_libraries(vscan_icp PUBLIC vscan_types Eigen3::Eigen TBB::tbb nanoflann::nanoflann
-                      INTERFACE $<LINK_ONLY:vscan_io>)
+# The core needs io's types only, not its readers.
+target_link_libraries(vscan_icp PUBLIC vscan_types Eigen3::Eigen TBB::tbb nanoflann::nanoflann)
 # The per-point loops of the residual kernels vectorise (SSE2 baseline) only when sqrt need not
 # set errno and selects may evaluate both sides; neither changes results (no -ffast-math).
 target_compile_options(vscan_icp PRIVATE -fno-math-errno -fno-trapping-math)

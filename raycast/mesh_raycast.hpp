@@ -6,7 +6,7 @@
 
 #include <Eigen/Geometry>
 
-#include "io/camera.hpp"
+#include "io/intrinsics.hpp"
 #include "io/image.hpp"
 #include "io/mesh.hpp"
 

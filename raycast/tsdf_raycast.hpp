@@ -2,7 +2,7 @@
 /// @brief Raycasting the TSDF into the model prediction that the next frame is tracked against.
 #include <Eigen/Geometry>
 
-#include "io/camera.hpp"
+#include "io/intrinsics.hpp"
 #include "io/image.hpp"
 #include "tsdf/volume.hpp"
 

@@ -37,6 +37,9 @@ endforeach()
 # calcOpticalFlowPyrLK on real frames.
 find_package(OpenCV REQUIRED COMPONENTS core video)
 target_link_libraries(test_icp_flow PRIVATE ${OpenCV_LIBS})
+# These two read their inputs (images, meshes) through io; the core itself links types only.
+target_link_libraries(test_icp_flow PRIVATE vscan_io)
+target_link_libraries(test_icp_registration PRIVATE vscan_io)
 
 # The skinned and morph-target glTF tests read the writers' output back with tinygltf, which
 # vscan_io links privately.

@@ -13,18 +13,11 @@
 #include <system_error>
 
 #include "datasets/synth.hpp"
+#include "short_run.hpp"
 
 namespace vscan::test_util {
 
 namespace fs = std::filesystem;
-
-/// True when VSCAN_TEST_SHORT is set (tools/sanitize.sh sets it): the long scan tests then scan
-/// fewer frames of the same cached sequences, with the same assertions. The release run
-/// (tools/test.sh) runs them in full.
-inline bool short_run() {
-    const char* env = std::getenv("VSCAN_TEST_SHORT");
-    return env != nullptr && *env != '\0' && std::string(env) != "0";
-}
 
 inline fs::path test_data_dir() {
     const char* env = std::getenv("VSCAN_TEST_DATA");

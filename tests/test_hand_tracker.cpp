@@ -14,6 +14,7 @@
 #include "icp/solver.hpp"
 #include "icp/terms.hpp"
 #include "random_draws.hpp"
+#include "short_run.hpp"
 #include "term_checks.hpp"
 #include "trackers/hand/hand_terms.hpp"
 #include "trackers/hand/synth_hand.hpp"
@@ -150,7 +151,7 @@ TEST(HandTracker, FitsOneFrameFromPerturbedTruth) {
 TEST(HandTracker, TracksShortSyntheticSequence) {
     const HandGeometry g = default_hand();
     HandSynthConfig c;
-    c.frames = 40;
+    c.frames = test_util::short_run() ? 20 : 40;  // the sanitizer run's short form
     const auto poses = synth_hand_motion(g, c);
     HandTracker tracker(g);
     double sum = 0, worst = 0, e3d = 0;
@@ -166,9 +167,10 @@ TEST(HandTracker, TracksShortSyntheticSequence) {
     }
     const double mean = sum / c.frames;
     std::printf(
-        "40 frames: mean joint error %.2f mm, worst %.2f mm (frame %d), E3D %.2f mm, %d "
+        "%d frames: mean joint error %.2f mm, worst %.2f mm (frame %d), E3D %.2f mm, %d "
         "re-initialisations\n",
-        1e3 * mean, 1e3 * worst, worst_frame, e3d / c.frames, tracker.reinitialisations());
+        c.frames, 1e3 * mean, 1e3 * worst, worst_frame, e3d / c.frames,
+        tracker.reinitialisations());
     EXPECT_LT(mean, 0.005);
     EXPECT_LT(e3d / c.frames, 2.5);
     EXPECT_LT(worst, 0.015) << "frame " << worst_frame;

@@ -155,7 +155,7 @@ TEST(SynthScan, NegativeFocalLengthGivesTheDatasetsFrame) {
     fs::create_directories(flipped / "depth");
     fs::create_directories(flipped / "rgb");
     // Only the frames scanned are flipped, and listed.
-    constexpr int kScanned = 15;
+    const int kScanned = test_util::short_run() ? 8 : 15;  // the sanitizer run's short form
     fs::copy_file(seq / "groundtruth.txt", flipped / "groundtruth.txt");
     for (const char* list : {"depth.txt", "rgb.txt"}) {
         std::ifstream in(seq / list);
