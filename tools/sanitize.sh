@@ -39,9 +39,10 @@ EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterAr
 # datasets tests, which generate their own.
 export VSCAN_TEST_DATA="${VSCAN_TEST_DATA:-$REPO/build/test_data}"
 # The scan tests that run here in full take minutes under ASan: with VSCAN_TEST_SHORT they scan
-# fewer frames of the same sequences (tests/synth_cache.hpp short_run(): the checkpoint tests 16
-# of 40 frames, the recovery test 10 frames before the jump and 5 after), with the same
-# assertions. The release run (tools/test.sh) runs them in full.
+# fewer frames of the same sequences (tests/short_run.hpp: the checkpoint tests 16 of 40 frames,
+# the recovery test 10 frames before the jump and 5 after, the negative-focal-length scans 8 of
+# 15, the hand tracker's sequence 20 of 40), with the same assertions. The release run
+# (tools/test.sh) runs them in full.
 export VSCAN_TEST_SHORT="${VSCAN_TEST_SHORT-1}"
 
 # detect_leaks=0: see docs/ROBUSTNESS.md ("Sanitizers") for why leaks are not checked here.
