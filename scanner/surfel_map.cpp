@@ -275,6 +275,13 @@ void SurfelMap::remove_and_index(const LevelFrame& lf) {
     last_.removed_unstable = n_unstable;
     last_.removed_free_space = n_free;
     const size_t before = free_.size();
+    // Grown here, in one step, to a capacity that depends on the total only: how the threads
+    // split the removals would otherwise show in the capacity, and so in memory_bytes (the
+    // report's figure, and what --max-memory compares).
+    size_t removed = 0;
+    for (const auto& v : removed_) removed += v.size();
+    if (free_.capacity() < before + removed)
+        free_.reserve(std::max(before + removed, 2 * free_.capacity()));
     for (auto& v : removed_) free_.insert(free_.end(), v.begin(), v.end());
     // Sorted, so slot reuse does not depend on the thread schedule.
     std::sort(free_.begin() + std::ptrdiff_t(before), free_.end(), std::greater<>());

@@ -399,7 +399,7 @@ TEST(SurfelMap, ResultsDoNotDependOnTheThreadCount) {
     const Intrinsics& K = seq.intrinsics();
     auto config = scanner::SurfelConfig{};
     config.unstable_window = 2;
-    auto run = [&](int threads, raycast::Prediction& pred) {
+    auto run = [&](int threads, raycast::Prediction& pred, size_t& memory) {
         SurfelMap map(config);
         tbb::task_arena arena(threads);
         arena.execute([&] {
@@ -409,11 +409,15 @@ TEST(SurfelMap, ResultsDoNotDependOnTheThreadCount) {
                 map.predict(K, gt[size_t(i)].T_world_camera, pred);
             }
         });
+        memory = map.statistics().memory_bytes;
         return state_of(map);
     };
     raycast::Prediction p1, p4;
-    const std::string one = run(1, p1);
-    EXPECT_EQ(run(4, p4), one);
+    size_t memory_1 = 0, memory_4 = 0;
+    const std::string one = run(1, p1, memory_1);
+    EXPECT_EQ(run(4, p4, memory_4), one);
+    // The memory figure too (report.json, --max-memory): the free list grows the same way.
+    EXPECT_EQ(memory_4, memory_1);
     EXPECT_TRUE(same_bytes(p1.vertices, p4.vertices));
     EXPECT_TRUE(same_bytes(p1.normals, p4.normals));
     EXPECT_TRUE(same_bytes(p1.color, p4.color));
