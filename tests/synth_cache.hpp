@@ -9,6 +9,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <system_error>
 
@@ -32,6 +33,22 @@ inline void publish_dir(const fs::path& tmp, const fs::path& dir, const fs::path
     if (fs::exists(dir) && !fs::exists(dir / marker)) fs::remove_all(dir, ec);
     fs::rename(tmp, dir, ec);
     if (ec) fs::remove_all(tmp, ec);
+}
+
+/// Copies the TUM file list `from` (rgb.txt, depth.txt) to `to`: its comment and blank lines,
+/// and the entries whose index (0 for the first entry) `keep` accepts.
+template <class Keep>
+inline void copy_file_list(const fs::path& from, const fs::path& to, const Keep& keep) {
+    std::ifstream in(from);
+    std::ofstream out(to);
+    std::string line;
+    int entry = 0;
+    while (std::getline(in, line)) {
+        if (line.empty() || line[0] == '#')
+            out << line << "\n";
+        else if (keep(entry++))
+            out << line << "\n";
+    }
 }
 
 inline fs::path private_tmp(const fs::path& dir) {

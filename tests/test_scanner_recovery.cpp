@@ -35,20 +35,10 @@ fs::path jump_sequence() {
         fs::create_directories(jump);
         for (const char* d : {"rgb", "depth"}) fs::create_directory_symlink(base / d, jump / d);
         fs::copy_file(base / "groundtruth.txt", jump / "groundtruth.txt");
-        for (const char* list : {"rgb.txt", "depth.txt"}) {
-            std::ifstream in(base / list);
-            std::ofstream out(jump / list);
-            std::string line;
-            int frame = 0;
-            while (std::getline(in, line)) {
-                if (line.empty() || line[0] == '#') {
-                    out << line << "\n";
-                    continue;
-                }
-                if (frame < kCutFirst || frame > kCutLast) out << line << "\n";
-                ++frame;
-            }
-        }
+        for (const char* list : {"rgb.txt", "depth.txt"})
+            test_util::copy_file_list(base / list, jump / list, [](int frame) {
+                return frame < kCutFirst || frame > kCutLast;
+            });
         test_util::publish_dir(jump, done, "depth.txt");
     }
     return done;

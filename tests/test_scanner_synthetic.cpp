@@ -157,24 +157,17 @@ TEST(SynthScan, NegativeFocalLengthGivesTheDatasetsFrame) {
     // Only the frames scanned are flipped, and listed.
     const int kScanned = test_util::short_run() ? 8 : 15;  // the sanitizer run's short form
     fs::copy_file(seq / "groundtruth.txt", flipped / "groundtruth.txt");
-    for (const char* list : {"depth.txt", "rgb.txt"}) {
-        std::ifstream in(seq / list);
-        std::ofstream out(flipped / list);
-        std::string line;
-        int frames = 0;
-        while (std::getline(in, line) && frames < kScanned) {
-            out << line << "\n";
-            if (line.empty() || line[0] == '#') continue;
-            const std::string file = line.substr(line.find(' ') + 1);
-            if (std::string(list) == "depth.txt")
-                write_png16((flipped / file).string(),
-                            flipped_rows(read_png16((seq / file).string())));
-            else
-                write_rgb_png((flipped / file).string(),
-                              flipped_rows(read_rgb((seq / file).string())));
-            ++frames;
-        }
-    }
+    const auto scanned = [&](int frame) { return frame < kScanned; };
+    for (const char* list : {"depth.txt", "rgb.txt"})
+        test_util::copy_file_list(seq / list, flipped / list, scanned);
+    const auto files = [&](const char* list) {
+        std::ifstream in(flipped / list);
+        return parse_file_list(in, list);
+    };
+    for (const StampedFile& f : files("depth.txt"))
+        write_png16((flipped / f.path).string(), flipped_rows(read_png16((seq / f.path).string())));
+    for (const StampedFile& f : files("rgb.txt"))
+        write_rgb_png((flipped / f.path).string(), flipped_rows(read_rgb((seq / f.path).string())));
 
     const Intrinsics K = synth.K;
     char text[160];
