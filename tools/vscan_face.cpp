@@ -65,8 +65,8 @@ void write_face_glb(const std::string& path, const BlendshapeRig& rig,
 }
 
 struct FaceArgs {
-    std::string sequence, output, model, intrinsics, roi;
-    double model_scale = 1.0, depth_scale = 5000.0;
+    std::string sequence, output, model, intrinsics, roi, landmarks;
+    double model_scale = 1.0, depth_scale = 5000.0, landmark_weight = 1.0;
     int calibrate = 0, threads = 0, max_frames = -1;
     bool meshes = false, quiet = false;
 };
@@ -94,10 +94,33 @@ int run_face(const FaceArgs& a) {
     if (fs::exists(fs::path(a.sequence) / "groundtruth_coefficients.csv"))
         truth =
             read_coefficients_csv((fs::path(a.sequence) / "groundtruth_coefficients.csv").string());
+    // 2D landmarks: DIR/<depth stem>.txt per frame, all read (and checked) before anything is
+    // written; a frame without a file is tracked from depth alone.
+    std::string landmark_dir = a.landmarks;
+    if (landmark_dir.empty() && fs::is_directory(fs::path(a.sequence) / "landmarks"))
+        landmark_dir = (fs::path(a.sequence) / "landmarks").string();
+    std::vector<std::optional<Landmarks2D>> landmarks(seq.size());
+    size_t landmark_frames = 0;
+    if (!landmark_dir.empty() && a.landmark_weight > 0) {
+        if (rig.landmarks() == 0)
+            throw std::runtime_error("landmarks in '" + landmark_dir + "', but the model (" +
+                                     rig.source +
+                                     ") has no landmark vertices (landmarks.txt in its folder)");
+        for (size_t i = 0; i < seq.size(); ++i) {
+            const fs::path file = fs::path(landmark_dir) /
+                                  (fs::path(seq.entries()[i].depth_path).stem().string() + ".txt");
+            if (fs::exists(file)) {
+                landmarks[i] = read_landmarks_file(file.string(), rig.landmarks());
+                ++landmark_frames;
+            }
+        }
+    }
     ensure_writable_directory(a.output);
     if (a.meshes) ensure_writable_directory(a.output + "/model");
 
-    FaceTracker tracker(rig);
+    FaceTrackerConfig config;
+    config.landmark_weight = a.landmark_weight;
+    FaceTracker tracker(rig, config);
     if (a.calibrate > 0) tracker.set_calibrating(true);
     CoefficientTrack out;
     out.names = rig.names;
@@ -113,7 +136,8 @@ int run_face(const FaceArgs& a) {
         const double stamp = seq.entries()[i].depth_timestamp;
         nlohmann::json f = {{"timestamp", stamp}, {"file", seq.entries()[i].depth_path}};
         try {
-            const FaceFrameResult r = tracker.track(seq.load_depth(i), K, roi);
+            const FaceFrameResult r =
+                tracker.track(seq.load_depth(i), K, roi, landmarks[i] ? &*landmarks[i] : nullptr);
             ms += r.ms;
             f["ms"] = r.ms;
             if (!r.face_found) {
@@ -124,6 +148,10 @@ int run_face(const FaceArgs& a) {
                 f["rmse_mm"] = r.rmse_mm;
                 f["matches"] = r.matches;
                 f["iterations"] = r.iterations;
+                if (r.landmarks > 0) {
+                    f["landmarks"] = r.landmarks;
+                    f["landmark_rmse_px"] = r.landmark_rmse_px;
+                }
                 out.timestamps.push_back(stamp);
                 out.states.push_back(r.state);
                 identity = r.state.identity;
@@ -175,6 +203,7 @@ int run_face(const FaceArgs& a) {
         {"no_face", lost},
         {"skipped", skipped},
         {"reinitialisations", tracker.reinitialisations()},
+        {"landmark_frames", landmark_frames},
         {"mean_rmse_mm", tracked ? rmse / tracked : 0.0},
         {"tracking_fps", ms > 0 ? 1e3 * double(seq.size()) / ms : 0.0},
         {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}};
@@ -186,6 +215,9 @@ int run_face(const FaceArgs& a) {
         seq.size(), tracked, lost, skipped, tracker.reinitialisations());
     std::printf("  data RMSE %.2f mm (mean), tracking %.1f fps\n", tracked ? rmse / tracked : 0.0,
                 ms > 0 ? 1e3 * double(seq.size()) / ms : 0.0);
+    if (landmark_frames)
+        std::printf("  2D landmarks on %zu frames, from %s\n", landmark_frames,
+                    landmark_dir.c_str());
     if (wn)
         std::printf("  weight RMSE vs groundtruth_coefficients.csv: %.3f\n",
                     std::sqrt(w2 / double(wn)));
@@ -199,7 +231,8 @@ struct SynthFaceArgs {
     double model_scale = 1.0;
     int frames = 90;
     uint32_t seed = 1;
-    bool meshes = false, no_noise = false;
+    double landmark_noise = 1.5;
+    bool meshes = false, no_noise = false, no_landmarks = false;
 };
 
 }  // namespace
@@ -226,6 +259,14 @@ Command add_face_command(CLI::App& app) {
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     c->add_option("--roi", a->roi, "x,y,width,height: look for the face only there");
+    c->add_option("--landmarks", a->landmarks,
+                  "Folder of 2D landmark files <depth stem>.txt (default: SEQ/landmarks when "
+                  "present)")
+        ->check(CLI::ExistingDirectory);
+    c->add_option("--landmark-weight", a->landmark_weight,
+                  "Weight of the 2D landmark term, relative (0: depth alone)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_flag("--meshes", a->meshes, "Write model/<frame>.ply, the fitted face per frame");
     c->add_option("--max-frames", a->max_frames, "At most this many frames (-1: all)");
     add_threads_option(c, a->threads);
@@ -249,12 +290,19 @@ Command add_synth_face_command(CLI::App& app) {
     c->add_option("--seed", a->seed, "Seed (motion and noise)")->capture_default_str();
     c->add_flag("--meshes", a->meshes, "Also write gt_mesh/<frame>.ply");
     c->add_flag("--no-noise", a->no_noise, "Exact depth");
+    c->add_option("--landmark-noise", a->landmark_noise,
+                  "Gaussian noise of the 2D landmarks, pixels per axis")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_flag("--no-landmarks", a->no_landmarks, "Do not write landmarks/");
     return {c, [a] {
                 const BlendshapeRig rig = load_rig(a->model, a->model_scale);
                 FaceSynthConfig sc;
                 sc.frames = a->frames;
                 sc.seed = a->seed;
                 sc.noise.enabled = !a->no_noise;
+                sc.landmarks = !a->no_landmarks;
+                sc.landmark.noise_px = a->landmark_noise;
                 ProgressLine progress;
                 write_face_sequence(a->directory, rig, sc, a->meshes, [&](int done, int total) {
                     char line[96];

@@ -21,7 +21,8 @@ struct FaceBenchArgs {
     std::string model = "../shared/data/ict_facekit";
     double model_scale = 0.01;
     int frames = 90, sequences = 2, calibrate = 0;
-    bool noise = true, unknown_identity = false;
+    bool noise = true, unknown_identity = false, landmarks = true;
+    face::LandmarkSynthConfig landmark;
     std::string json;
     face::FaceTrackerConfig tracker;
 };
@@ -55,9 +56,25 @@ Command add_face_bench_command(CLI::App& app) {
     c->add_option("--rigid-iterations", a->tracker.rigid_iterations)->capture_default_str();
     c->add_option("--full-iterations", a->tracker.full_iterations)->capture_default_str();
     c->add_option("--sparsity", a->tracker.sparsity_weight)->capture_default_str();
-    c->add_option("--kernel", a->tracker.kernel_scale, "Tukey scale, metres")->capture_default_str();
+    c->add_option("--kernel", a->tracker.kernel_scale, "Tukey scale, metres")
+        ->capture_default_str();
     c->add_option("--normal-angle", a->tracker.max_normal_angle_deg)->capture_default_str();
     c->add_option("--temporal", a->tracker.temporal_weight)->capture_default_str();
+    c->add_flag("!--no-landmarks", a->landmarks, "Track from depth alone (no 2D landmarks)");
+    c->add_option("--landmark-noise", a->landmark.noise_px,
+                  "Gaussian noise of the rendered 2D landmarks, pixels per axis")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--landmark-weight", a->tracker.landmark_weight,
+                  "Weight of the 2D landmark term (0: off)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--landmark-kernel", a->tracker.landmark_kernel_px, "Huber scale, pixels")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--rigid-landmarks", a->tracker.rigid_landmarks,
+                  "The rigid stage uses the rigid landmarks too (0 or 1)")
+        ->capture_default_str();
     c->add_option("--json", a->json, "Write the figures as JSON");
     return {
         c, [a]() -> int {
@@ -65,18 +82,24 @@ Command add_face_bench_command(CLI::App& app) {
             const bool ict = a->model != "builtin" && std::filesystem::is_directory(a->model);
             const BlendshapeRig rig =
                 ict ? read_blendshape_folder(a->model, a->model_scale) : default_face();
+            char landmark_text[96] = "depth only";
+            if (a->landmarks && rig.landmarks() > 0)
+                std::snprintf(landmark_text, sizeof landmark_text,
+                              "%d landmarks (%.3g px noise, weight %.3g)", rig.landmarks(),
+                              a->landmark.noise_px, a->tracker.landmark_weight);
             std::printf(
                 "face-bench: %s (%d expressions, %d identity shapes, %zu vertices), %d "
-                "sequence(s) of %d frames, %s%s\n",
+                "sequence(s) of %d frames, %s%s, %s\n",
                 ict ? a->model.c_str() : "built-in face", rig.expressions(), rig.identities(),
                 rig.neutral.size(), a->sequences, a->frames,
                 a->noise ? "sensor noise" : "exact depth",
-                a->unknown_identity ? ", unknown identity" : "");
+                a->unknown_identity ? ", unknown identity" : "", landmark_text);
             std::printf("%-5s %10s %12s %10s %10s %9s %7s %7s\n", "seq", "weight RMSE",
                         "face vert mm", "pose mm", "pose deg", "RMSE mm", "reinit", "fps");
             nlohmann::json out;
             out["sequences"] = nlohmann::json::array();
             double all_w = 0, all_v = 0, all_t = 0, all_r = 0, all_ms = 0;
+            Eigen::VectorXd per_expression = Eigen::VectorXd::Zero(rig.expressions());
             int all_n = 0;
             std::vector<int> face = rig.face_vertices;
             if (face.empty())
@@ -100,15 +123,19 @@ Command add_face_bench_command(CLI::App& app) {
                 size_t wn = 0;
                 for (int n = 0; n < a->frames; ++n) {
                     if (a->calibrate > 0 && n == a->calibrate) tracker.set_calibrating(false);
+                    const bool marks = a->landmarks && rig.landmarks() > 0;
                     const FaceSynthFrame f = render_face(rig, truth[size_t(n)], sc.K, sc.noise,
-                                                         datasets::frame_seed(sc.seed, n));
-                    const FaceFrameResult r = tracker.track(f.depth, sc.K);
+                                                         datasets::frame_seed(sc.seed, n),
+                                                         marks ? &a->landmark : nullptr);
+                    const FaceFrameResult r =
+                        tracker.track(f.depth, sc.K, std::nullopt, marks ? &f.landmarks : nullptr);
                     ms += r.ms;
                     rm += r.rmse_mm;
                     const FaceState& g = truth[size_t(n)];
                     for (int k = 0; k < rig.expressions(); ++k, ++wn) {
                         const double d = r.state.weights[k] - g.weights[k];
                         w2 += d * d;
+                        per_expression[k] += d * d;
                     }
                     const auto est = rig.shape(r.state.weights, r.state.identity);
                     const auto gt = rig.shape(g.weights, g.identity);
@@ -149,6 +176,9 @@ Command add_face_bench_command(CLI::App& app) {
                 "(pose error: the head's origin, which lies behind the face; face vertex "
                 "error: mean over the face area)\n");
             out["weight_rmse"] = std::sqrt(all_w / n);
+            for (int k = 0; k < rig.expressions(); ++k)
+                out["expression_weight_rmse"][rig.names[size_t(k)]] =
+                    std::sqrt(per_expression[k] / n);
             out["face_vertex_error_mm"] = all_v / n;
             out["pose_error_mm"] = all_t / n;
             out["pose_error_deg"] = all_r / n;

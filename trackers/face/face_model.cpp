@@ -109,6 +109,16 @@ void BlendshapeRig::validate() const {
         for (int v : *set)
             if (v < 0 || v >= int(neutral.size()))
                 throw std::invalid_argument("blendshape rig: vertex set names a missing vertex");
+    for (size_t k = 0; k < landmark_vertices.size(); ++k)
+        if (landmark_vertices[k] < 0 || landmark_vertices[k] >= int(neutral.size()))
+            throw std::invalid_argument("blendshape rig: landmark " + std::to_string(k) +
+                                        " names vertex " + std::to_string(landmark_vertices[k]) +
+                                        " of " + std::to_string(neutral.size()));
+    for (int l : rigid_landmarks)
+        if (l < 0 || l >= int(landmark_vertices.size()))
+            throw std::invalid_argument("blendshape rig: rigid landmark " + std::to_string(l) +
+                                        " of " + std::to_string(landmark_vertices.size()) +
+                                        " landmarks");
 }
 
 BlendshapeRig default_face() {
@@ -208,6 +218,45 @@ BlendshapeRig default_face() {
         const bool eyes = std::fabs(v - 0.22) < 0.15 && std::fabs(std::fabs(u) - 0.33) < 0.17;
         if (!mouth && !eyes) rig.rigid_vertices.push_back(int(k));
     }
+    // Landmarks: the vertices nearest defined points of the neutral, at (u, v) of the surface
+    // (u along the subject's left, +x). Rigid ones (not moved by any expression): the eye
+    // corners, the nose and the forehead.
+    struct Mark {
+        double u, v;
+        bool rigid;
+    };
+    std::vector<Mark> marks;
+    for (int side : {1, -1}) {
+        for (double u : {0.15, 0.30, 0.45})
+            marks.push_back({side * u, u == 0.30 ? 0.42 : 0.39, false});
+        marks.push_back({side * 0.46, 0.22, true});    // outer eye corner
+        marks.push_back({side * 0.20, 0.22, true});    // inner eye corner
+        marks.push_back({side * 0.33, 0.29, false});   // upper lid
+        marks.push_back({side * 0.33, 0.15, false});   // lower lid
+        marks.push_back({side * 0.10, -0.20, true});   // nostril
+        marks.push_back({side * 0.22, -0.42, false});  // mouth corner
+        marks.push_back({side * 0.11, -0.37, false});  // upper lip
+        marks.push_back({side * 0.11, -0.47, false});  // lower lip
+        marks.push_back({side * 0.40, -0.65, false});  // jaw
+    }
+    for (const Mark& m : std::vector<Mark>{{0, 0.60, true},     // forehead
+                                           {0, 0.20, true},     // nose bridge
+                                           {0, -0.05, true},    // nose tip
+                                           {0, -0.22, true},    // nose base
+                                           {0, -0.36, false},   // upper lip midpoint
+                                           {0, -0.48, false},   // lower lip midpoint
+                                           {0, -0.75, false}})  // chin
+        marks.push_back(m);
+    for (const Mark& m : marks) {
+        const Eigen::Vector3f p = surface(m.u, m.v, 1.0, 1.0).cast<float>();
+        int best = 0;
+        for (int k = 1; k < int(rig.neutral.size()); ++k)
+            if ((rig.neutral[size_t(k)] - p).squaredNorm() <
+                (rig.neutral[size_t(best)] - p).squaredNorm())
+                best = k;
+        if (m.rigid) rig.rigid_landmarks.push_back(rig.landmarks());
+        rig.landmark_vertices.push_back(best);
+    }
     rig.validate();
     return rig;
 }
@@ -274,6 +323,53 @@ BlendshapeRig read_blendshape_folder(const std::string& directory, double scale)
         };
         take("idx_to_fitting_verts", rig.face_vertices);
         take("idx_to_rigid_verts", rig.rigid_vertices);
+        // Landmarks keep the file's order (iBUG-68): a landmark file's line k is vertex k.
+        try {
+            if (j.contains("idx_to_landmark_verts"))
+                for (const auto& v : j["idx_to_landmark_verts"]) {
+                    const int i = v.get<int>();
+                    if (i < 0 || i >= int(rig.neutral.size()))
+                        throw std::runtime_error("idx_to_landmark_verts names vertex " +
+                                                 std::to_string(i) + " of " +
+                                                 std::to_string(rig.neutral.size()));
+                    rig.landmark_vertices.push_back(i);
+                }
+            if (j.contains("idx_to_rigid_landmark_idx"))
+                for (const auto& v : j["idx_to_rigid_landmark_idx"]) {
+                    const int i = v.get<int>();
+                    if (i < 0 || i >= rig.landmarks())
+                        throw std::runtime_error("idx_to_rigid_landmark_idx names landmark " +
+                                                 std::to_string(i) + " of " +
+                                                 std::to_string(rig.landmarks()));
+                    rig.rigid_landmarks.push_back(i);
+                }
+        } catch (const nlohmann::json::exception& e) {
+            throw std::runtime_error(indices.string() + ": " + e.what());
+        } catch (const std::runtime_error& e) {
+            throw std::runtime_error(indices.string() + ": " + e.what());
+        }
+    }
+    const fs::path landmark_list = fs::path(directory) / "landmarks.txt";
+    if (rig.landmark_vertices.empty() && fs::exists(landmark_list)) {
+        std::ifstream in(landmark_list);
+        if (!in) throw std::runtime_error("cannot open '" + landmark_list.string() + "'");
+        std::string line;
+        size_t number = 0;
+        while (std::getline(in, line)) {
+            ++number;
+            if (!line.empty() && line.back() == '\r') line.pop_back();
+            const size_t first = line.find_first_not_of(" \t");
+            if (first == std::string::npos || line[first] == '#') continue;
+            std::istringstream s(line);
+            long i = -1;
+            std::string rest;
+            if (!(s >> i) || (s >> rest) || i < 0 || i >= long(rig.neutral.size()))
+                throw std::runtime_error(landmark_list.string() + ":" + std::to_string(number) +
+                                         ": expected one vertex index in [0, " +
+                                         std::to_string(rig.neutral.size()) + "), found `" + line +
+                                         "`");
+            rig.landmark_vertices.push_back(int(i));
+        }
     }
     if (!rig.face_vertices.empty()) {
         // Keep the surface the face lies on: the connected pieces of the mesh that hold face

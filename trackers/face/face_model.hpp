@@ -27,10 +27,17 @@ struct BlendshapeRig {
     std::vector<std::vector<Eigen::Vector3f>> identity_deltas;
     std::vector<int> face_vertices;   ///< the face area (data term); all vertices if empty
     std::vector<int> rigid_vertices;  ///< without mouth and eyes (the rigid stage); face if empty
+    /// Vertices of the 2D landmarks, in the order a landmark file lists them (ICT: the iBUG-68
+    /// layout); empty: the model has no landmarks.
+    std::vector<int> landmark_vertices;
+    /// Indices into landmark_vertices of the landmarks that expressions do not move (eye
+    /// corners, nose; ICT's idx_to_rigid_landmark_idx), for the rigid stage.
+    std::vector<int> rigid_landmarks;
     std::string source = "built-in";
 
     [[nodiscard]] int expressions() const { return int(names.size()); }
     [[nodiscard]] int identities() const { return int(identity_names.size()); }
+    [[nodiscard]] int landmarks() const { return int(landmark_vertices.size()); }
     /// The mesh at weights x, identity y (either may be empty: zeros), in model coordinates.
     [[nodiscard]] std::vector<Eigen::Vector3f> shape(const Eigen::VectorXd& x,
                                                      const Eigen::VectorXd& y = {}) const;
@@ -41,7 +48,9 @@ struct BlendshapeRig {
 /// The built-in face, made here: a head-like surface (an ellipsoid with brow ridge, nose,
 /// cheeks, lips and chin) and ten expressions (jawOpen, mouthSmile_L/R, browUp_L/R, browDown,
 /// eyeBlink_L/R, mouthPucker, cheekPuff) as smooth local displacement fields, plus two identity
-/// shapes (wider face, longer nose). Metres; faces +z, y up.
+/// shapes (wider face, longer nose), and 31 landmarks (brows, eye corners and lids, nose,
+/// mouth, chin and jaw: the vertices nearest defined points of the neutral). Metres; faces +z,
+/// y up.
 [[nodiscard]] BlendshapeRig default_face();
 
 /// Reads a folder of OBJ files of one topology: the neutral (`neutral.obj` or ICT's

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <numeric>
 
+#include "icp/camera_terms.hpp"
 #include "icp/correspondence.hpp"
 #include "icp/solver.hpp"
 #include "icp/terms.hpp"
@@ -23,32 +24,45 @@ double median(std::vector<double> v) {
     return v[v.size() / 2];
 }
 
+/// The face-area vertices (all where the rig names none), evenly thinned to `max_points` (the
+/// vertex order of a mesh is spatially coherent): the depth data term's model points.
+std::vector<int> thinned_face(const BlendshapeRig& rig, int max_points) {
+    std::vector<int> face = rig.face_vertices;
+    if (face.empty()) {
+        face.resize(rig.neutral.size());
+        std::iota(face.begin(), face.end(), 0);
+    }
+    const size_t stride = std::max<size_t>(
+        1, (face.size() + size_t(max_points) - 1) / size_t(std::max(max_points, 1)));
+    std::vector<int> out;
+    for (size_t k = 0; k < face.size(); k += stride) out.push_back(face[k]);
+    return out;
+}
+
 }  // namespace
 
 FaceTracker::FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& config)
     : rig_(&rig), config_(config), model_(rig, [&] {
-          std::vector<int> face = rig.face_vertices;
-          if (face.empty()) {
-              face.resize(rig.neutral.size());
-              std::iota(face.begin(), face.end(), 0);
-          }
-          // Evenly thinned to max_points (the vertex order of a mesh is spatially coherent).
-          const size_t stride = std::max<size_t>(1, (face.size() + size_t(config.max_points) - 1) /
-                                                        size_t(std::max(config.max_points, 1)));
-          std::vector<int> out;
-          for (size_t k = 0; k < face.size(); k += stride) out.push_back(face[k]);
+          std::vector<int> out = thinned_face(rig, config.max_points);
+          // The landmark vertices follow as model points of their own (the depth term keeps
+          // to the thinned face before them).
+          for (int l : rig.landmark_vertices)
+              if (std::find(out.begin(), out.end(), l) == out.end()) out.push_back(l);
           return out;
       }()) {
     rig.validate();
+    const auto& v = model_.vertices();
+    data_points_ = thinned_face(rig, config.max_points).size();
+    for (int l : rig.landmark_vertices)
+        landmark_points_.push_back(size_t(std::find(v.begin(), v.end(), l) - v.begin()));
     std::vector<int> rigid = rig.rigid_vertices;
     std::sort(rigid.begin(), rigid.end());
-    const auto& v = model_.vertices();
-    for (size_t i = 0; i < v.size(); ++i)
+    for (size_t i = 0; i < data_points_; ++i)
         if (rigid.empty() || std::binary_search(rigid.begin(), rigid.end(), v[i]))
             rigid_points_.push_back(i);
     if (rigid_points_.size() < 20) {
         rigid_points_.clear();
-        for (size_t i = 0; i < v.size(); ++i) rigid_points_.push_back(i);
+        for (size_t i = 0; i < data_points_; ++i) rigid_points_.push_back(i);
     }
     previous_.weights = Eigen::VectorXd::Zero(rig.expressions());
     previous_.identity = Eigen::VectorXd::Zero(rig.identities());
@@ -66,9 +80,33 @@ void FaceTracker::set_calibrating(bool on) {
 
 FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& normals,
                                    const Intrinsics& K, const FaceState& start, bool temporal,
-                                   int iterations_scale) {
+                                   int iterations_scale, const Landmarks2D* landmarks) {
     FaceFrameResult r;
     model_.set(start);
+    // 2D landmarks: one observation per landmark seen. At landmark_weight 1 a mean squared
+    // reprojection error of 1 px^2 costs as much as a mean squared point-to-plane residual of
+    // (0.14 mm)^2, whatever the count of landmarks seen: the ratio of the two noise variances
+    // (1.5 px landmarks, 1.5 mm depth) with the depth term a mean over ~1500 matches. Measured
+    // on the built-in face (seed 1, 1.5 px noise), weight RMSE 0.101 without landmarks, 0.090 at
+    // 0.15x this weight, 0.082 at 1x, 0.095 at 2.5x, 0.24 at 50x; the Huber scale mattered
+    // little (0.0816 at 1 px, 0.0809 at 2, 0.0820 at 3, 0.0841 at 10).
+    icp::PinholeView view;
+    view.fx = K.fx, view.fy = K.fy, view.cx = K.cx, view.cy = K.cy;
+    std::vector<icp::ProjectedLandmarkTerm::Observation> seen, seen_rigid;
+    if (landmarks && config_.landmark_weight > 0 && landmarks->size() == landmark_points_.size()) {
+        std::vector<char> rigid(landmark_points_.size(), 0);
+        for (int l : rig_->rigid_landmarks) rigid[size_t(l)] = 1;
+        for (size_t k = 0; k < landmarks->size(); ++k)
+            if ((*landmarks)[k].allFinite()) {
+                seen.push_back({landmark_points_[k], (*landmarks)[k]});
+                if (rigid[k]) seen_rigid.push_back(seen.back());
+            }
+    }
+    const icp::RobustKernel landmark_kernel{icp::KernelType::Huber,
+                                            float(config_.landmark_kernel_px)};
+    auto landmark_weight = [&](size_t n) {
+        return n ? config_.landmark_weight * 2e-8 / double(n) : 0.0;
+    };
     const icp::ProjectiveSearch search(points, normals, K, 1);
     icp::DataTermConfig dc;
     dc.plane_weight = 1.0;
@@ -85,9 +123,13 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     {
         icp::PointToTargetTerm data(search, dc, 1.0 / double(rigid_points_.size()), rigid_points_);
         icp::DampingTerm damping(config_.damping * 1e-9);
+        icp::ProjectedLandmarkTerm marks(view, seen_rigid, landmark_weight(seen_rigid.size()),
+                                         landmark_kernel);
+        std::vector<icp::Term*> terms = {&data, &damping};
+        if (config_.rigid_landmarks && seen_rigid.size() >= 3) terms.push_back(&marks);
         model_.set_frozen(true, true);
         sc.max_iterations = config_.rigid_iterations * iterations_scale;
-        r.iterations += icp::minimise(model_, {&data, &damping}, sc).iterations;
+        r.iterations += icp::minimise(model_, terms, sc).iterations;
     }
     // Joint: pose and expression (and identity while calibrating, with a kernel 1.5x as wide:
     // an unknown identity leaves whole regions of the face millimetres off at first, and a
@@ -96,7 +138,11 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     // 2x, with one sequence at 2 mm and the other at 8 mm).
     const bool free_identity = calibrating_ && temporal && rig_->identities() > 0;
     if (free_identity) dc.kernel.scale *= 1.5f;
-    icp::PointToTargetTerm data(search, dc, 1.0 / double(model_.size()));
+    std::vector<size_t> data_points;
+    if (data_points_ < model_.size())
+        for (size_t i = 0; i < data_points_; ++i) data_points.push_back(i);
+    icp::PointToTargetTerm data(search, dc, 1.0 / double(data_points_), data_points);
+    icp::ProjectedLandmarkTerm marks(view, seen, landmark_weight(seen.size()), landmark_kernel);
     const std::vector<int> ex = model_.expression_parameters();
     // A weight change of 0.1 between frames costs as a (0.025 mm)^2 mean residual; the l1 prior
     // as (0.035 mm)^2 per unit of total weight: light, since an expression with a small support
@@ -118,6 +164,7 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     if (temporal) terms.push_back(&smooth);
     // The identity is free while calibrating, once a first frame has locked the pose.
     if (free_identity) terms.push_back(&identity_prior);
+    if (!seen.empty()) terms.push_back(&marks);
     model_.set_frozen(false, !free_identity);
     sc.max_iterations = config_.full_iterations * iterations_scale;
     const icp::SolverReport rep = icp::minimise(model_, terms, sc);
@@ -128,11 +175,22 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     r.state = model_.get();
     r.face_found = r.matches >= 20;
     r.identity_fitted = free_identity;
+    r.landmarks = int(seen.size());
+    if (!seen.empty()) {
+        double e2 = 0;
+        for (const auto& o : seen) {
+            Eigen::Vector2d uv;
+            e2 +=
+                view.project(model_.point(o.model_point), uv) ? (uv - o.pixel).squaredNorm() : 0.0;
+        }
+        r.landmark_rmse_px = std::sqrt(e2 / double(seen.size()));
+    }
     return r;
 }
 
 FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
-                                   const std::optional<Eigen::Vector4i>& roi) {
+                                   const std::optional<Eigen::Vector4i>& roi,
+                                   const Landmarks2D* landmarks) {
     const auto t0 = std::chrono::steady_clock::now();
     DepthImage d = depth;
     if (roi) {
@@ -195,20 +253,22 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         anchor /= double(std::min(k, near.size()));
         const auto shape = rig_->shape(Eigen::VectorXd(), previous_.identity);
         Eigen::Vector3d tip = shape[size_t(model_.vertices()[0])].cast<double>();
-        for (int v : model_.vertices())
-            if (shape[size_t(v)].z() > tip.z()) tip = shape[size_t(v)].cast<double>();
+        for (size_t i = 0; i < data_points_; ++i) {
+            const size_t v = size_t(model_.vertices()[i]);
+            if (shape[v].z() > tip.z()) tip = shape[v].cast<double>();
+        }
         start.pose = Eigen::Isometry3d::Identity();
         start.pose.linear() = config_.facing_camera ? facing_camera() : Eigen::Matrix3d::Identity();
         start.pose.translation() = anchor - start.pose.linear() * tip;
         start.weights = Eigen::VectorXd::Zero(rig_->expressions());
     }
     if (have_previous_) {
-        r = solve(points, normals, K, start, true);
+        r = solve(points, normals, K, start, true, 1, landmarks);
     } else {
         // First frame (or after the face was lost): a few head turns, longer iterations; the
         // best by RMSE with unmatched vertices counted against it.
         auto score = [&](const FaceFrameResult& c) {
-            return c.rmse_mm + 5.0 * (1.0 - double(c.matches) / double(model_.size()));
+            return c.rmse_mm + 5.0 * (1.0 - double(c.matches) / double(data_points_));
         };
         bool first = true;
         for (double yaw : {0.0, -0.45, 0.45})
@@ -220,7 +280,7 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
                 // Turned about the nose tip, which stays where it is.
                 s.pose.translation() = anchor + s.pose.linear() * start.pose.linear().transpose() *
                                                     (start.pose.translation() - anchor);
-                FaceFrameResult c = solve(points, normals, K, s, false, 4);
+                FaceFrameResult c = solve(points, normals, K, s, false, 4, landmarks);
                 if (first || (c.face_found && score(c) < score(r))) r = c;
                 first = false;
             }
@@ -229,7 +289,7 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         r.rmse_mm > config_.fail_ratio * median(recent_rmse_)) {
         FaceState neutral = previous_;
         neutral.weights.setZero();
-        FaceFrameResult again = solve(points, normals, K, neutral, false);
+        FaceFrameResult again = solve(points, normals, K, neutral, false, 1, landmarks);
         if (again.face_found && again.rmse_mm < r.rmse_mm) {
             r = again;
             r.reinitialised = true;

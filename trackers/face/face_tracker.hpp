@@ -8,6 +8,8 @@
 ///   3. pose and expression weights jointly: point-to-plane data term (model vertices to the
 ///      depth by projective lookup, icp::ProjectiveSearch), temporal smoothness and an l1
 ///      sparsity prior on the weights, damping, the weights' [0, 1] bounds as the core's box;
+///      plus, when the frame has 2D landmarks, the core's ProjectedLandmarkTerm on the rig's
+///      landmark vertices (pixels, Huber kernel; the rigid landmarks in step 2 as well);
 ///   4. failure detection: a frame whose data RMSE is far above the recent ones starts again
 ///      from the rigid pose with neutral weights, and keeps the better fit.
 /// Identity weights (when the rig has identity shapes) are fitted on the first frames
@@ -19,6 +21,7 @@
 #include "io/image.hpp"
 #include "trackers/common/segment.hpp"
 #include "trackers/face/face_model.hpp"
+#include "trackers/face/landmarks.hpp"
 
 namespace vscan::face {
 
@@ -34,6 +37,11 @@ struct FaceTrackerConfig {
     double sparsity_weight = 1;
     double damping = 1;
     double fail_ratio = 3.0;  ///< RMSE over this x the recent median re-initialises
+    /// 2D landmarks (relative weight, see face_tracker.cpp; 0: not used), the Huber scale in
+    /// pixels, and whether the rigid stage uses the rig's rigid landmarks too.
+    double landmark_weight = 1;
+    double landmark_kernel_px = 2;
+    bool rigid_landmarks = true;
     /// The first frame's pose: model +z (the face's front) towards the camera, y up.
     bool facing_camera = true;
 };
@@ -45,6 +53,8 @@ struct FaceFrameResult {
     bool identity_fitted = false;  ///< the identity weights were free (calibrating)
     double rmse_mm = 0;            ///< point-to-plane RMSE of the inlier matches
     size_t matches = 0;
+    int landmarks = 0;            ///< 2D landmarks in the fit (seen, and the term on)
+    double landmark_rmse_px = 0;  ///< RMSE of their reprojection, pixels
     int iterations = 0;
     double ms = 0;
 };
@@ -54,8 +64,11 @@ class FaceTracker {
     FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& config = {});
 
     /// Tracks one frame (depth in metres). `roi` (x, y, w, h), if given, limits the face to it.
+    /// `landmarks`, if given, are the frame's 2D landmarks (one per rig landmark, NaN where not
+    /// seen; pixels of a camera with intrinsics K at the depth camera's pose).
     FaceFrameResult track(const DepthImage& depth, const Intrinsics& K,
-                          const std::optional<Eigen::Vector4i>& roi = std::nullopt);
+                          const std::optional<Eigen::Vector4i>& roi = std::nullopt,
+                          const Landmarks2D* landmarks = nullptr);
     /// Calibration: while on, identity weights are free (fitted with the pose and expression)
     /// and each frame's identity is collected; switching it off sets their mean and holds it.
     void set_calibrating(bool on);
@@ -69,7 +82,9 @@ class FaceTracker {
     const BlendshapeRig* rig_;
     FaceTrackerConfig config_;
     FaceModel model_;
-    std::vector<size_t> rigid_points_;  // indices into the model's points
+    size_t data_points_ = 0;               // model points 0..data_points_-1: the depth data term
+    std::vector<size_t> rigid_points_;     // indices into the model's points
+    std::vector<size_t> landmark_points_;  // per rig landmark, its model point
     bool have_previous_ = false, calibrating_ = false;
     FaceState previous_;
     std::vector<Eigen::VectorXd> identity_samples_;
@@ -77,7 +92,8 @@ class FaceTracker {
     int reinitialisations_ = 0;
 
     FaceFrameResult solve(const PointMap& points, const PointMap& normals, const Intrinsics& K,
-                          const FaceState& start, bool temporal, int iterations_scale = 1);
+                          const FaceState& start, bool temporal, int iterations_scale,
+                          const Landmarks2D* landmarks);
 };
 
 }  // namespace vscan::face

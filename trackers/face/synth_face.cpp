@@ -56,7 +56,8 @@ std::vector<FaceState> synth_face_motion(const BlendshapeRig& rig, const FaceSyn
 }
 
 FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state, const Intrinsics& K,
-                           const datasets::NoiseConfig& noise, uint64_t noise_seed) {
+                           const datasets::NoiseConfig& noise, uint64_t noise_seed,
+                           const LandmarkSynthConfig* landmarks) {
     const TriMesh mesh = face_mesh(rig, state);
     const raycast::MeshScene scene(mesh);
     raycast::RenderOptions options;
@@ -66,6 +67,8 @@ FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state, con
     f.depth = noise.enabled ? datasets::apply_depth_noise(exact, K, noise, noise_seed, &scene)
                             : exact.depth;
     f.color = exact.color;
+    if (landmarks)
+        f.landmarks = project_landmarks(rig, state, K, exact.depth, *landmarks, noise_seed);
     return f;
 }
 
@@ -145,6 +148,24 @@ void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
                          const std::function<void(int, int)>& progress) {
     TumSequenceWriter writer(directory, 5000.0);
     if (meshes) ensure_writable_directory(directory + "/gt_mesh");
+    const bool landmarks = config.landmarks && rig.landmarks() > 0;
+    if (landmarks) {
+        ensure_writable_directory(directory + "/landmarks");
+        char note[160];
+        std::snprintf(note, sizeof note,
+                      "Gaussian noise of %.3g px per axis; hidden (depth test, %.0f mm) or "
+                      "outside the image: nan nan.\n",
+                      config.landmark.noise_px, 1e3 * config.landmark.depth_tolerance);
+        write_file_atomically(
+            directory + "/landmarks/README",
+            "2D landmarks per frame, written by vscan synth-face (docs/FACE.md, Files).\n"
+            "<stem>.txt: the frame of depth/<stem>.png and rgb/<stem>.png; one line per model "
+            "landmark, in the model's order (" +
+                std::to_string(rig.landmarks()) +
+                " here), `x y` in pixels with pixel centres at integers, of the true mesh's "
+                "landmark vertex projected, or `nan nan`.\n" +
+                note);
+    }
     const auto states = synth_face_motion(rig, config);
     Trajectory gt;
     CoefficientTrack coeffs;
@@ -152,8 +173,12 @@ void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
     for (int n = 0; n < int(states.size()); ++n) {
         const double stamp = config.start_time + n / config.fps;
         const FaceSynthFrame f = render_face(rig, states[size_t(n)], config.K, config.noise,
-                                             datasets::frame_seed(config.seed, n));
-        writer.write_frame(stamp, f.depth, f.color);
+                                             datasets::frame_seed(config.seed, n),
+                                             landmarks ? &config.landmark : nullptr);
+        const std::string name = writer.write_frame(stamp, f.depth, f.color);
+        if (landmarks)
+            write_landmarks_file(
+                directory + "/landmarks/" + name.substr(0, name.rfind('.')) + ".txt", f.landmarks);
         gt.push_back({stamp, states[size_t(n)].pose});
         coeffs.timestamps.push_back(stamp);
         coeffs.states.push_back(states[size_t(n)]);

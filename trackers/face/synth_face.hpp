@@ -10,6 +10,7 @@
 #include "datasets/synth.hpp"
 #include "io/camera.hpp"
 #include "trackers/face/face_model.hpp"
+#include "trackers/face/landmarks.hpp"
 
 namespace vscan::face {
 
@@ -22,6 +23,8 @@ struct FaceSynthConfig {
     double distance = 0.65;  ///< metres from the camera to the head's origin
     datasets::NoiseConfig noise;
     Eigen::VectorXd identity;  ///< the rendered person's identity weights (empty: neutral)
+    bool landmarks = true;     ///< write landmarks/<stem>.txt (when the rig has landmarks)
+    LandmarkSynthConfig landmark;
 };
 
 /// Head poses (yaw up to 25 degrees, pitch 12, roll 6, a few centimetres of motion, facing the
@@ -33,10 +36,14 @@ struct FaceSynthConfig {
 struct FaceSynthFrame {
     DepthImage depth;
     ColorImage color;
+    Landmarks2D landmarks;  ///< with `landmarks` given: one per rig landmark (NaN: not seen)
 };
+/// Renders one frame; with `landmarks`, also the rig's 2D landmarks (project_landmarks against
+/// the exact depth, noise drawn from `noise_seed`).
 [[nodiscard]] FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state,
                                          const Intrinsics& K, const datasets::NoiseConfig& noise,
-                                         uint64_t noise_seed);
+                                         uint64_t noise_seed,
+                                         const LandmarkSynthConfig* landmarks = nullptr);
 
 /// coefficients.csv: `timestamp,tx,ty,tz,qx,qy,qz,qw,<expression names>` (the head pose takes
 /// model coordinates into the camera frame, metres).
@@ -50,8 +57,9 @@ void write_coefficients_csv(const std::string& path, const CoefficientTrack& tra
 [[nodiscard]] CoefficientTrack read_coefficients_csv(const std::string& path);
 
 /// Writes a TUM-layout sequence: depth/, rgb/, depth.txt, rgb.txt, groundtruth.txt (the head
-/// pose per frame, TUM format), groundtruth_coefficients.csv, camera.txt; with `meshes`,
-/// gt_mesh/<stem>.ply per frame.
+/// pose per frame, TUM format), groundtruth_coefficients.csv, camera.txt, with
+/// `config.landmarks` (and a rig with landmarks) landmarks/<stem>.txt and landmarks/README;
+/// with `meshes`, gt_mesh/<stem>.ply per frame.
 void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
                          const FaceSynthConfig& config, bool meshes,
                          const std::function<void(int, int)>& progress = {});
