@@ -149,6 +149,13 @@ TEST_F(CliBadInput, GoodSequenceScans) {
     EXPECT_EQ(j["frames_skipped"], 0);
     EXPECT_EQ(j["frames_processed"], 6);
     EXPECT_TRUE(temporaries(out_).empty());
+    // The summary lists the files written, the map among them only when it is written.
+    EXPECT_TRUE(fs::exists(out("map.vdb")));
+    EXPECT_TRUE(contains(r.output, "mesh.glb, map.vdb, report.json}")) << r.output;
+    const Result no_map = scan("--no-map");
+    ASSERT_EQ(no_map.code, 0) << no_map.output;
+    EXPECT_FALSE(fs::exists(out("map.vdb")));
+    EXPECT_TRUE(contains(no_map.output, "mesh.glb, report.json}")) << no_map.output;
 }
 
 TEST_F(CliBadInput, OneBadFrameInALongSequenceIsSkippedAndCounted) {

@@ -152,9 +152,12 @@ int run_scan(ScanArgs& a) {
             "            vscan eval --sequence %s --est %s/trajectory.txt%s\n",
             a.sequence.c_str(), a.output.c_str(), a.cam.command_line().c_str());
     }
-    std::printf("outputs     %s/{trajectory.txt, mesh.ply, mesh.glb, %s, report.json}\n",
-                a.output.c_str(),
-                a.config.map == scanner::MapKind::kTsdf ? "map.vdb" : "surfels.ply, surfels.glb");
+    const char* map_files = !a.options.write_map ? ""
+                            : a.config.map == scanner::MapKind::kTsdf
+                                ? "map.vdb, "
+                                : "surfels.ply, surfels.glb, ";
+    std::printf("outputs     %s/{trajectory.txt, mesh.ply, mesh.glb, %sreport.json}\n",
+                a.output.c_str(), map_files);
     if (s.interrupted) {
         std::printf(
             "interrupted after %zu of %zu frames; outputs cover the frames done; continue "
