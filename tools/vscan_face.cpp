@@ -105,7 +105,8 @@ int run_face(const FaceArgs& a) {
         if (rig.landmarks() == 0)
             throw std::runtime_error("landmarks in '" + landmark_dir + "', but the model (" +
                                      rig.source +
-                                     ") has no landmark vertices (landmarks.txt in its folder)");
+                                     ") has no landmark vertices (give its folder a "
+                                     "landmarks.txt, or pass --landmark-weight 0)");
         for (size_t i = 0; i < seq.size(); ++i) {
             const fs::path file = fs::path(landmark_dir) /
                                   (fs::path(seq.entries()[i].depth_path).stem().string() + ".txt");
@@ -312,6 +313,9 @@ Command add_synth_face_command(CLI::App& app) {
                 progress.break_line();
                 std::printf("vscan synth-face: %d frames of %s (%d expressions) -> %s\n", a->frames,
                             rig.source.c_str(), rig.expressions(), a->directory.c_str());
+                if (sc.landmarks && rig.landmarks() > 0)
+                    std::printf("  landmarks/: %d 2D landmarks per frame, %.3g px noise\n",
+                                rig.landmarks(), sc.landmark.noise_px);
                 return 0;
             }};
 }
