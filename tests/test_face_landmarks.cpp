@@ -236,6 +236,23 @@ TEST(FaceLandmarks, HiddenAndOffImageLandmarksAreNaNAndNoiseIsSeeded) {
     EXPECT_LT(std::sqrt(e2 / n), 2.5);
 }
 
+TEST(FaceLandmarks, TrackerRefusesAWrongLandmarkCount) {
+    const BlendshapeRig rig = default_face();
+    FaceState s;
+    s.pose = head_pose(0);
+    s.weights = Eigen::VectorXd::Zero(rig.expressions());
+    const Intrinsics K = FaceSynthConfig().K;
+    const FaceSynthFrame f = render_face(rig, s, K, exact(), 1);
+    FaceTracker tracker(rig);
+    const Landmarks2D three(3, Eigen::Vector2d(320, 240));
+    EXPECT_THROW((void)tracker.track(f.depth, K, std::nullopt, &three), std::invalid_argument);
+    // All unseen: tracked from depth alone.
+    const Landmarks2D unseen(31, Eigen::Vector2d::Constant(std::nan("")));
+    const FaceFrameResult r = tracker.track(f.depth, K, std::nullopt, &unseen);
+    EXPECT_TRUE(r.face_found);
+    EXPECT_EQ(r.landmarks, 0);
+}
+
 /// Weight RMSE after 4 frames of one expression held (sensor noise seeded from `seed`), tracked
 /// from depth alone (`landmark_px` < 0) or with landmarks of that noise.
 double weight_rmse(const BlendshapeRig& rig, const FaceState& truth, int seed, double landmark_px) {

@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <stdexcept>
+#include <string>
 
 #include "icp/camera_terms.hpp"
 #include "icp/correspondence.hpp"
@@ -93,7 +95,7 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     icp::PinholeView view;
     view.fx = K.fx, view.fy = K.fy, view.cx = K.cx, view.cy = K.cy;
     std::vector<icp::ProjectedLandmarkTerm::Observation> seen, seen_rigid;
-    if (landmarks && config_.landmark_weight > 0 && landmarks->size() == landmark_points_.size()) {
+    if (landmarks && config_.landmark_weight > 0) {
         std::vector<char> rigid(landmark_points_.size(), 0);
         for (int l : rig_->rigid_landmarks) rigid[size_t(l)] = 1;
         for (size_t k = 0; k < landmarks->size(); ++k)
@@ -192,6 +194,10 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
                                    const std::optional<Eigen::Vector4i>& roi,
                                    const Landmarks2D* landmarks) {
     const auto t0 = std::chrono::steady_clock::now();
+    if (landmarks && landmarks->size() != landmark_points_.size())
+        throw std::invalid_argument("face tracker: " + std::to_string(landmarks->size()) +
+                                    " 2D landmarks for a model of " +
+                                    std::to_string(landmark_points_.size()));
     DepthImage d = depth;
     if (roi) {
         const Eigen::Vector4i& b = *roi;

@@ -65,7 +65,8 @@ class FaceTracker {
 
     /// Tracks one frame (depth in metres). `roi` (x, y, w, h), if given, limits the face to it.
     /// `landmarks`, if given, are the frame's 2D landmarks (one per rig landmark, NaN where not
-    /// seen; pixels of a camera with intrinsics K at the depth camera's pose).
+    /// seen; pixels of a camera with intrinsics K at the depth camera's pose); another count
+    /// throws std::invalid_argument.
     FaceFrameResult track(const DepthImage& depth, const Intrinsics& K,
                           const std::optional<Eigen::Vector4i>& roi = std::nullopt,
                           const Landmarks2D* landmarks = nullptr);
