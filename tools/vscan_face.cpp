@@ -1,5 +1,6 @@
-// vscan face: head pose and blendshape weights per frame from a depth sequence; vscan
-// synth-face: synthetic face sequences with exact ground truth.
+// vscan face: head pose and blendshape weights per frame from a depth sequence (and 2D
+// landmarks when landmarks/ gives them); vscan synth-face: synthetic face sequences with exact
+// ground truth and 2D landmarks.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -116,6 +117,11 @@ int run_face(const FaceArgs& a) {
             }
         }
     }
+    if (!landmark_dir.empty() && a.landmark_weight > 0 && landmark_frames == 0)
+        std::fprintf(stderr,
+                     "vscan face: warning: no landmark file in %s matches a frame (<depth "
+                     "stem>.txt): tracking from depth alone\n",
+                     landmark_dir.c_str());
     ensure_writable_directory(a.output);
     if (a.meshes) ensure_writable_directory(a.output + "/model");
 

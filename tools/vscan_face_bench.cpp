@@ -1,6 +1,6 @@
 // vscan face-bench: the face tracker on synthetic sequences rendered in memory (the ICT Face
-// Model when present, else the built-in face), scored against the exact weights, face-area
-// vertices and head poses.
+// Model when present, else the built-in face), with the same 2D landmarks synth-face writes
+// (unless --no-landmarks), scored against the exact weights, face-area vertices and head poses.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
