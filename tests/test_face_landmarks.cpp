@@ -301,7 +301,7 @@ TEST(FaceLandmarks, LandmarksRecoverAnExpressionDepthAloneDoesNot) {
     }
     std::printf("mean: %.4f from depth, %.4f with 0.5 px landmarks, %.4f with 1.5 px\n", depth,
                 good, noisy);
-    // Measured: 0.085 from depth, 0.047 at 0.5 px, 0.072 at 1.5 px.
+    // Measured: 0.085 from depth, 0.049 at 0.5 px, 0.075 at 1.5 px.
     EXPECT_GT(depth, 0.07);
     EXPECT_LT(good, 0.06);
     EXPECT_LT(good, 0.7 * depth);

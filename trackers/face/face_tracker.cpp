@@ -85,13 +85,13 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
                                    int iterations_scale, const Landmarks2D* landmarks) {
     FaceFrameResult r;
     model_.set(start);
-    // 2D landmarks: one observation per landmark seen. At landmark_weight 1 a mean squared
-    // reprojection error of 1 px^2 costs as much as a mean squared point-to-plane residual of
-    // (0.14 mm)^2, whatever the count of landmarks seen: the ratio of the two noise variances
-    // (1.5 px landmarks, 1.5 mm depth) with the depth term a mean over ~1500 matches. Measured
-    // on the built-in face (seed 1, 1.5 px noise), weight RMSE 0.101 without landmarks, 0.090 at
-    // 0.15x this weight, 0.082 at 1x, 0.095 at 2.5x, 0.24 at 50x; the Huber scale mattered
-    // little (0.0816 at 1 px, 0.0809 at 2, 0.0820 at 3, 0.0841 at 10).
+    // 2D landmarks: one observation per landmark seen, each weighted as maximum likelihood
+    // would weight it against the depth term (a mean over its N matches, 1/N each):
+    // (sigma_depth / sigma_landmark)^2 / N (N of the stage's depth term), with sigma_depth =
+    // 1.5 mm (the sensor at 0.65 m) and sigma_landmark = 1.5 px (synth-face's default), times
+    // landmark_weight. Measured on the built-in face (seed 1, 1.5 px noise; docs/FACE.md has
+    // the runs): weight RMSE 0.101 without landmarks, 0.088 at 0.3x, 0.083 at 0.7x, 0.084 at
+    // 1x, 0.085 at 1.4x, 0.091 at 2x, 0.112 at 5x; the Huber scale within 2 % from 1 to 3 px.
     icp::PinholeView view;
     view.fx = K.fx, view.fy = K.fy, view.cx = K.cx, view.cy = K.cy;
     std::vector<icp::ProjectedLandmarkTerm::Observation> seen, seen_rigid;
@@ -106,9 +106,8 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     }
     const icp::RobustKernel landmark_kernel{icp::KernelType::Huber,
                                             float(config_.landmark_kernel_px)};
-    auto landmark_weight = [&](size_t n) {
-        return n ? config_.landmark_weight * 2e-8 / double(n) : 0.0;
-    };
+    const double landmark_variance_ratio =
+        config_.landmark_weight * (1.5e-3 / 1.5) * (1.5e-3 / 1.5);
     const icp::ProjectiveSearch search(points, normals, K, 1);
     icp::DataTermConfig dc;
     dc.plane_weight = 1.0;
@@ -125,7 +124,8 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     {
         icp::PointToTargetTerm data(search, dc, 1.0 / double(rigid_points_.size()), rigid_points_);
         icp::DampingTerm damping(config_.damping * 1e-9);
-        icp::ProjectedLandmarkTerm marks(view, seen_rigid, landmark_weight(seen_rigid.size()),
+        icp::ProjectedLandmarkTerm marks(view, seen_rigid,
+                                         landmark_variance_ratio / double(rigid_points_.size()),
                                          landmark_kernel);
         std::vector<icp::Term*> terms = {&data, &damping};
         if (config_.rigid_landmarks && seen_rigid.size() >= 3) terms.push_back(&marks);
@@ -144,7 +144,8 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     if (data_points_ < model_.size())
         for (size_t i = 0; i < data_points_; ++i) data_points.push_back(i);
     icp::PointToTargetTerm data(search, dc, 1.0 / double(data_points_), data_points);
-    icp::ProjectedLandmarkTerm marks(view, seen, landmark_weight(seen.size()), landmark_kernel);
+    icp::ProjectedLandmarkTerm marks(view, seen, landmark_variance_ratio / double(data_points_),
+                                     landmark_kernel);
     const std::vector<int> ex = model_.expression_parameters();
     // A weight change of 0.1 between frames costs as a (0.025 mm)^2 mean residual; the l1 prior
     // as (0.035 mm)^2 per unit of total weight: light, since an expression with a small support
