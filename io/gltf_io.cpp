@@ -16,17 +16,17 @@ namespace {
 /// write_glb's model: the mesh as the one primitive (POSITION, unit NORMAL, COLOR_0; triangles,
 /// or points without faces) of node 0, the scene's only node. An empty mesh leaves the model
 /// without any: tinygltf writes a scene without nodes as `null`, which the validator rejects.
-void add_mesh(gltf::Builder& b, const TriMesh& mesh, const std::string& path) {
-    const io_detail::FlatMesh flat = io_detail::flatten(mesh);
-    const size_t n = flat.vertex_count();
-    for (float v : flat.positions)
-        if (!std::isfinite(v)) gltf::fail(path, "mesh has non-finite vertex positions");
+void add_mesh(gltf::Builder& b, const MeshView& mesh, const std::string& path) {
+    const size_t n = mesh.vertices;
+    for (size_t i = 0; i < 3 * n; ++i)
+        if (!std::isfinite(mesh.positions[i]))
+            gltf::fail(path, "mesh has non-finite vertex positions");
     if (n == 0) return;
     tinygltf::Primitive primitive;
-    primitive.attributes["POSITION"] = b.positions(flat.positions.data(), n);
-    primitive.attributes["NORMAL"] = b.normals(flat.normals.data(), n);
-    primitive.attributes["COLOR_0"] = b.colors(flat.colors.data(), n);
-    b.triangles(primitive, flat.indices.data(), flat.indices.size());
+    primitive.attributes["POSITION"] = b.positions(mesh.positions, n);
+    primitive.attributes["NORMAL"] = b.normals(mesh.normals, n);
+    primitive.attributes["COLOR_0"] = b.colors(mesh.colors, n);
+    b.triangles(primitive, mesh.indices, 3 * mesh.triangles);
 
     tinygltf::Mesh gltf_mesh;
     gltf_mesh.primitives.push_back(primitive);
@@ -35,6 +35,10 @@ void add_mesh(gltf::Builder& b, const TriMesh& mesh, const std::string& path) {
     node.mesh = 0;
     b.model.nodes.push_back(node);
     b.scene({0});
+}
+
+void add_mesh(gltf::Builder& b, const TriMesh& mesh, const std::string& path) {
+    add_mesh(b, io_detail::view_of(io_detail::flatten(mesh)), path);
 }
 
 /// Where element `i` of an accessor starts, and the bytes of each of its values.
@@ -113,6 +117,12 @@ uint32_t read_index(const tinygltf::Model& model, const tinygltf::Accessor& acce
 }  // namespace
 
 void write_glb(const std::string& path, const TriMesh& mesh) {
+    gltf::Builder b;
+    add_mesh(b, mesh, path);
+    b.write(path);
+}
+
+void write_glb(const std::string& path, const MeshView& mesh) {
     gltf::Builder b;
     add_mesh(b, mesh, path);
     b.write(path);

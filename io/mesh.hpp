@@ -39,29 +39,4 @@ inline void add_triangle_keep(TriMesh& mesh, TriMesh::VertexHandle a, TriMesh::V
     mesh.add_face(copies[0], copies[1], copies[2]);
 }
 
-/// @brief The mesh with every position and normal multiplied by diag(signs) (each +-1), and
-/// the faces' winding reversed when that is a reflection (an odd number of -1), so that they
-/// still face the way their normals do.
-inline TriMesh mirrored(const TriMesh& mesh, const float (&signs)[3]) {
-    TriMesh out;
-    const bool reflect = (signs[0] * signs[1] * signs[2]) < 0;
-    for (auto v : mesh.vertices()) {
-        const auto& p = mesh.point(v);
-        const auto h = out.add_vertex({signs[0] * p[0], signs[1] * p[1], signs[2] * p[2]});
-        const auto& n = mesh.normal(v);
-        out.set_normal(h, {signs[0] * n[0], signs[1] * n[1], signs[2] * n[2]});
-        out.set_color(h, mesh.color(v));
-    }
-    for (auto f : mesh.faces()) {
-        TriMesh::VertexHandle c[3];
-        int k = 0;
-        for (auto v : mesh.fv_range(f))
-            if (k < 3) c[k++] = TriMesh::VertexHandle(v.idx());
-        if (k != 3) continue;
-        if (reflect) std::swap(c[1], c[2]);
-        add_triangle_keep(out, c[0], c[1], c[2]);
-    }
-    return out;
-}
-
 }  // namespace vscan

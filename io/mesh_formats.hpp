@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "io/mesh.hpp"
+#include "io/mesh_io.hpp"
 
 namespace vscan::io_detail {
 
@@ -24,6 +25,11 @@ struct FlatMesh {
 };
 
 FlatMesh flatten(const TriMesh& mesh);
+/// The writers' view of a flattened mesh (valid while `flat` lives).
+inline MeshView view_of(const FlatMesh& flat) {
+    return {flat.positions.data(), flat.normals.data(), flat.colors.data(),
+            flat.indices.data(),   flat.vertex_count(), flat.indices.size() / 3};
+}
 
 /// Reads the first mesh of a .glb (as written by write_glb; node transforms are ignored).
 TriMesh read_glb(const std::string& path);

@@ -153,6 +153,7 @@ nlohmann::json report_json(const ScanSummary& s, const ScanConfig& config,
     for (int k = 0; k < kStageCount; ++k) stages[kStageNames[k]] = s.mean_ms[k];
     j["stages"] = stages;
     j["peak_rss_mb"] = s.peak_rss_mb;
+    j["peak_rss_scan_mb"] = s.peak_rss_scan_mb;
     j["voxel_size"] = config.volume.voxel_size;
     j["color_weight"] = config.icp.color_weight;  // as used: 0 where colour is unregistered
     j["noise_weighting"] = config.icp.noise_weighting;
@@ -349,6 +350,9 @@ ScanSummary scan_sequence(const TumSequence& sequence, const ScanConfig& request
     mo.mesh_min_weight = options.mesh_min_weight;
     mo.write_map = options.write_map;
     mo.write_mesh = options.write_mesh;
+    // The peak so far is the scan's own (map, frames, prediction); what the export adds on top
+    // (marching cubes' arrays, the glTF buffer) shows as peak_rss_mb - peak_rss_scan_mb.
+    s.peak_rss_scan_mb = peak_rss_mb();
     const MapExportResult exported = scanner.map().export_to(mo);
     s.mesh_vertices = exported.mesh_vertices;
     s.mesh_faces = exported.mesh_faces;

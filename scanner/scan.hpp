@@ -46,11 +46,12 @@ struct ScanSummary {
     bool interrupted = false;     ///< stopped early by ScanOptions::stop
     double seconds = 0, fps = 0;
     std::array<double, kStageCount> mean_ms{};  ///< per stage, over the frames that ran it
-    double peak_rss_mb = 0;
-    std::string map_backend;  ///< "tsdf" or "surfels"
-    size_t map_leaves = 0;    ///< TSDF backend: allocated 8^3 leaves
-    size_t map_surfels = 0;   ///< surfel backend: live surfels
-    double map_mb = 0;        ///< the map's own memory
+    double peak_rss_mb = 0;                     ///< the whole run's peak resident memory, MiB
+    double peak_rss_scan_mb = 0;  ///< the peak before the mesh and map export: the frames' part
+    std::string map_backend;      ///< "tsdf" or "surfels"
+    size_t map_leaves = 0;        ///< TSDF backend: allocated 8^3 leaves
+    size_t map_surfels = 0;       ///< surfel backend: live surfels
+    double map_mb = 0;            ///< the map's own memory
     size_t mesh_vertices = 0, mesh_faces = 0;
     std::vector<FrameResult> per_frame;
     std::vector<std::string> warnings;  ///< skipped frames, with the reason

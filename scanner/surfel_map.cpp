@@ -639,8 +639,11 @@ MapExportResult SurfelMap::export_to(const MapExportOptions& options) const {
         write_glb((dir / "surfels.glb").string(), points);  // no faces: glTF POINTS
         r.files.insert(r.files.end(), {"surfels.ply", "surfels.glb"});
     }
-    if (options.write_mesh)
-        write_mesh_files(fuse_into_volume().extract_mesh(options.mesh_min_weight), options, r);
+    if (options.write_mesh) {
+        // The fused volume is freed before the files are written.
+        tsdf::MeshArrays mesh = fuse_into_volume().extract_mesh_arrays(options.mesh_min_weight);
+        write_mesh_files(std::move(mesh), options, r);
+    }
     return r;
 }
 

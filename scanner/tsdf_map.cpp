@@ -35,7 +35,7 @@ void TsdfMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_came
 MapExportResult TsdfMap::export_to(const MapExportOptions& options) const {
     MapExportResult r;
     if (options.write_mesh)
-        write_mesh_files(volume_.extract_mesh(options.mesh_min_weight), options, r);
+        write_mesh_files(volume_.extract_mesh_arrays(options.mesh_min_weight), options, r);
     if (options.write_map) {
         write_atomically((std::filesystem::path(options.output_dir) / "map.vdb").string(),
                          [&](const std::string& tmp) { volume_.save(tmp); });

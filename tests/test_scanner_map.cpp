@@ -5,6 +5,11 @@
 #include <cstring>
 #include <stdexcept>
 
+#include <algorithm>
+#include <array>
+
+#include "io/mesh_io.hpp"
+#include "scanner/mesh_export.hpp"
 #include "scanner/scanner.hpp"
 #include "scanner/tsdf_map.hpp"
 #include "temp_dir.hpp"
@@ -115,5 +120,87 @@ TEST(Scanner, RunsEitherBackendBehindTheInterface) {
             EXPECT_GT(scanner.volume().leaf_count(), 0u);
         else
             EXPECT_THROW((void)scanner.volume(), std::logic_error);
+    }
+}
+
+// The export writes marching cubes' arrays as they are: the files hold exactly the triangles of
+// Volume::extract_mesh (which goes through OpenMesh) and, mirrored, every position and normal
+// flipped with the faces' winding reversed so that they still face along their normals.
+TEST(MeshExport, WritesTheArraysAndMirrorsWithTheWinding) {
+    tsdf::Volume volume{tsdf::VolumeConfig{}};
+    const Intrinsics K = camera();
+    const Frame wall = slanted_wall(K);
+    for (int i = 0; i < 3; ++i)
+        volume.integrate(wall.depth, wall.color, K, Eigen::Isometry3d::Identity());
+    const TriMesh reference = volume.extract_mesh(1.0f);
+    ASSERT_GT(reference.n_faces(), 100u);
+
+    const auto face_corners = [](const TriMesh& m) {
+        std::vector<std::array<float, 9>> corners;
+        for (auto f : m.faces()) {
+            std::array<float, 9> c{};
+            int k = 0;
+            for (auto v : m.fv_range(f)) {
+                for (int a = 0; a < 3; ++a) c[size_t(3 * k + a)] = m.point(v)[a];
+                ++k;
+            }
+            corners.push_back(c);
+        }
+        std::sort(corners.begin(), corners.end());
+        return corners;
+    };
+    test_util::TempDir dir("mesh_export");
+    for (const float sy : {1.0f, -1.0f}) {
+        scanner::MapExportOptions options;
+        options.output_dir = dir.path.string();
+        options.axis_signs[1] = sy;
+        scanner::MapExportResult result;
+        scanner::write_mesh_files(volume.extract_mesh_arrays(1.0f), options, result);
+        EXPECT_EQ(result.mesh_faces, reference.n_faces());
+        for (const char* name : {"mesh.ply", "mesh.glb"}) {
+            const TriMesh read = read_mesh((dir.path / name).string());
+            ASSERT_EQ(read.n_faces(), reference.n_faces()) << name;
+            EXPECT_EQ(read.n_vertices(), result.mesh_vertices) << name;
+            // Same triangles, corner for corner, once mirrored back.
+            TriMesh back = read;
+            for (auto v : back.vertices()) back.point(v)[1] *= sy;
+            if (sy < 0) {
+                // Mirrored back, a face's corners come in reversed order: compare as sets.
+                auto a = face_corners(back), b = face_corners(reference);
+                const auto canon = [](std::vector<std::array<float, 9>>& list) {
+                    for (auto& c : list) {
+                        std::array<std::array<float, 3>, 3> p{};
+                        for (int k = 0; k < 3; ++k)
+                            for (int m = 0; m < 3; ++m)
+                                p[size_t(k)][size_t(m)] = c[size_t(3 * k + m)];
+                        std::sort(p.begin(), p.end());
+                        for (int k = 0; k < 3; ++k)
+                            for (int m = 0; m < 3; ++m)
+                                c[size_t(3 * k + m)] = p[size_t(k)][size_t(m)];
+                    }
+                    std::sort(list.begin(), list.end());
+                };
+                canon(a);
+                canon(b);
+                EXPECT_EQ(a, b) << name;
+            } else {
+                EXPECT_EQ(face_corners(back), face_corners(reference)) << name;
+            }
+            // Every face's winding agrees with its vertices' normals (the wall faces the camera,
+            // mirrored or not).
+            size_t agree = 0;
+            for (auto f : read.faces()) {
+                std::array<Eigen::Vector3f, 3> p;
+                Eigen::Vector3f n = Eigen::Vector3f::Zero();
+                int k = 0;
+                for (auto v : read.fv_range(f)) {
+                    p[size_t(k++)] =
+                        Eigen::Vector3f(read.point(v)[0], read.point(v)[1], read.point(v)[2]);
+                    n += Eigen::Vector3f(read.normal(v)[0], read.normal(v)[1], read.normal(v)[2]);
+                }
+                agree += (p[1] - p[0]).cross(p[2] - p[0]).dot(n) > 0;
+            }
+            EXPECT_EQ(agree, read.n_faces()) << name << " mirrored " << (sy < 0);
+        }
     }
 }

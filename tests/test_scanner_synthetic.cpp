@@ -73,8 +73,11 @@ TEST(SynthScan, TracksFusesAndMeetsTheAccuracyBounds) {
         std::ifstream in(out / "report.json");
         const auto j = nlohmann::json::parse(in);
         for (const char* k : {"frames", "frames_tracked", "frames_lost", "seconds", "fps", "stages",
-                              "peak_rss_mb", "voxel_size"})
+                              "peak_rss_mb", "peak_rss_scan_mb", "voxel_size"})
             EXPECT_TRUE(j.contains(k)) << k;
+        // The peak before the export is part of the whole run's.
+        EXPECT_GT(j["peak_rss_scan_mb"].get<double>(), 0.0);
+        EXPECT_LE(j["peak_rss_scan_mb"].get<double>(), j["peak_rss_mb"].get<double>());
         EXPECT_EQ(j["frames"].get<int>(), 120);
         EXPECT_EQ(j["per_frame"].size(), 120u);
         for (const char* s : {"decode", "preprocess", "track", "integrate", "raycast"})

@@ -134,7 +134,8 @@ int run_scan(ScanArgs& a) {
     if (s.checkpoints_written)
         std::printf("checkpoints %zu written to %s/%s (%.0f ms each)\n", s.checkpoints_written,
                     a.output.c_str(), scanner::kCheckpointFile, s.checkpoint_ms);
-    std::printf("peak memory %.0f MiB\n", s.peak_rss_mb);
+    std::printf("peak memory %.0f MiB (%.0f MiB before the mesh export)\n", s.peak_rss_mb,
+                s.peak_rss_scan_mb);
     if (!sequence.groundtruth().empty()) {
         try {
             const Trajectory est =

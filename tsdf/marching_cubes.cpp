@@ -244,6 +244,13 @@ MeshArrays Volume::extract_mesh_arrays(float min_weight) const {
             }
         }
     });
+    // Each temporary goes as soon as it has been used: the mesh of a large map is hundreds of
+    // MB, and the export's peak is the scan's (docs/SCANNER.md, memory).
+    std::vector<std::pair<uint64_t, uint32_t>>().swap(index_of);
+    for (LeafMesh& part : parts) {
+        std::vector<uint64_t>().swap(part.keys);
+        std::vector<std::array<uint64_t, 3>>().swap(part.triangles);
+    }
 
     // Vertices on a cut edge whose cubes were all rejected (unobserved corner) stay unused.
     std::vector<int> new_index(n_vertices, -1);
@@ -251,6 +258,10 @@ MeshArrays Volume::extract_mesh_arrays(float min_weight) const {
         if (t.minCoeff() < 0) continue;
         for (int m = 0; m < 3; ++m) new_index[size_t(t[m])] = 0;
     }
+    const size_t used = size_t(std::count(new_index.begin(), new_index.end(), 0));
+    out.positions.reserve(used);
+    out.normals.reserve(used);
+    out.colors.reserve(used);
     for (size_t i = 0; i < parts.size(); ++i) {
         for (size_t k = 0; k < parts[i].vertices.size(); ++k) {
             int& idx = new_index[vertex_offset[i] + k];
@@ -261,6 +272,7 @@ MeshArrays Volume::extract_mesh_arrays(float min_weight) const {
             out.normals.push_back(v.normal);
             out.colors.push_back(to_rgb8(v.color));
         }
+        std::vector<Vertex>().swap(parts[i].vertices);
     }
     out.triangles.reserve(triangles.size());
     for (const auto& t : triangles) {
