@@ -169,6 +169,35 @@ TEST(CliDeform, TracksASequenceIntoFramesAnAnimationAndAReport) {
     EXPECT_EQ(report["frames"], 3);
     EXPECT_EQ(report["tracked"], 3);
     EXPECT_EQ(report["per_frame"].size(), 3u);
+    // The default start is the articulated one, guarded: each frame says which start it kept
+    // and both starts' data fits.
+    EXPECT_EQ(report["init"], "articulated");
+    for (const auto& f : report["per_frame"]) {
+        ASSERT_TRUE(f.contains("start")) << f.dump();
+        EXPECT_TRUE(f["start"] == "articulated" || f["start"] == "previous") << f.dump();
+        EXPECT_TRUE(f["fit_previous"].is_number()) << f.dump();
+    }
+    // --init previous: the tracker as before, one start a frame.
+    ASSERT_EQ(
+        run(kVscan + " deform " + dir.file("template.ply") + " --sequence " +
+                (dir.path / "seq").string() + " -o " + dir.file("prev") + " -q --init previous",
+            &out),
+        0)
+        << out;
+    std::ifstream rp((dir.path / "prev" / "report.json").string());
+    const nlohmann::json previous = nlohmann::json::parse(rp);
+    EXPECT_EQ(previous["init"], "previous");
+    for (const auto& f : previous["per_frame"]) {
+        EXPECT_EQ(f["start"], "previous");
+        EXPECT_TRUE(f["fit_articulated"].is_null());
+    }
+    // A start that does not exist is refused, naming it, with nothing written.
+    EXPECT_NE(run(kVscan + " deform " + dir.file("template.ply") + " --sequence " +
+                      (dir.path / "seq").string() + " -o " + dir.file("bad") + " --init skeleton",
+                  &out),
+              0);
+    EXPECT_NE(out.find("skeleton"), std::string::npos) << out;
+    EXPECT_FALSE(fs::exists(dir.path / "bad"));
 }
 
 TEST(CliDeform, BadInputNamesTheFileAndWritesNothing) {

@@ -17,10 +17,12 @@
 #include "io/image_io.hpp"
 #include "io/mesh_io.hpp"
 #include "io/sequence.hpp"
+#include "tools/articulate_options.hpp"
 #include "tools/camera_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/deform_options.hpp"
 #include "tools/progress.hpp"
+#include "trackers/articulate/sequence.hpp"
 #include "trackers/deform/nonrigid.hpp"
 
 namespace vscan::cli {
@@ -33,6 +35,9 @@ struct DeformArgs {
     bool json = false, quiet = false;
     CameraArgs camera;
     deform::NonRigidConfig config;
+    std::string init = "articulated";  // --sequence: each frame's start
+    bool no_guard = false;
+    articulate::ArticulateConfig articulate;  // of --init articulated
 };
 
 bool is_depth_image(const std::string& path) {
@@ -285,6 +290,10 @@ int run_sequence(const DeformArgs& a) {
     if (!a.landmarks.empty())
         throw std::invalid_argument("--landmarks applies to a pair, not to --sequence");
     const Frames frames = list_frames(a);
+    articulate::SequenceTrackConfig track;
+    track.init = articulate::parse_sequence_init(a.init);
+    track.guard = !a.no_guard;
+    track.articulate = a.articulate;
     ensure_writable_directory(a.output);
     ensure_writable_directory((fs::path(a.output) / "frames").string());
     deform::NonRigidRegistration reg(source, a.config);
@@ -304,7 +313,8 @@ int run_sequence(const DeformArgs& a) {
                 frames.tum
                     ? depth_target(frames.tum->load_depth(k), stated_camera(*frames.tum), name)
                     : deform::make_target(read_mesh(name));
-            const deform::NonRigidResult r = reg.register_to(target, {});
+            const articulate::SequenceFrame f = articulate::track_frame(reg, target, track);
+            const deform::NonRigidResult& r = f.result;
             const fs::path out = fs::path(a.output) / "frames" / (stem + ".ply");
             write_mesh(out.string(), deformed_mesh(source, r));
             std::vector<Eigen::Vector3f> v;
@@ -319,7 +329,18 @@ int run_sequence(const DeformArgs& a) {
             row["rmse"] = r.stages.back().rmse;
             row["inlier_ratio"] = r.stages.back().inlier_ratio;
             row["mean_distance"] = std::isfinite(mean) ? nlohmann::json(mean) : nlohmann::json();
-            row["seconds"] = r.seconds;
+            row["start"] = articulate::to_string(f.kept);
+            const auto number = [](double x) {
+                return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json();
+            };
+            row["fit_previous"] = number(f.fit_previous);
+            row["fit_articulated"] = number(f.fit_articulated);
+            if (track.init == articulate::SequenceInit::Articulated) {
+                row["parts"] = f.parts;
+                row["articulate_seconds"] = f.articulate_seconds;
+            }
+            if (!f.articulate_error.empty()) row["articulate_error"] = f.articulate_error;
+            row["seconds"] = f.seconds;
         } catch (const std::exception& e) {
             ++skipped;
             row["tracked"] = false;
@@ -343,12 +364,17 @@ int run_sequence(const DeformArgs& a) {
     for (size_t k = 1; k < times.size(); ++k)
         if (!(times[k] > times[k - 1])) times[k] = times[k - 1] + 1e-3;
     write_glb_animation((fs::path(a.output) / "animation.glb").string(), source, animation, times);
-    nlohmann::json report = {
-        {"template", a.source},      {"sequence", a.sequence},
-        {"frames", frames.size()},   {"tracked", animation.size()},
-        {"skipped", skipped},        {"nodes", reg.model().graph().nodes.size()},
-        {"seconds", seconds},        {"seconds_per_frame", seconds / double(frames.size())},
-        {"per_frame", report_frames}};
+    nlohmann::json report = {{"template", a.source},
+                             {"sequence", a.sequence},
+                             {"init", a.init},
+                             {"guard", track.guard},
+                             {"frames", frames.size()},
+                             {"tracked", animation.size()},
+                             {"skipped", skipped},
+                             {"nodes", reg.model().graph().nodes.size()},
+                             {"seconds", seconds},
+                             {"seconds_per_frame", seconds / double(frames.size())},
+                             {"per_frame", report_frames}};
     write_file_atomically((fs::path(a.output) / "report.json").string(), report.dump(2) + "\n");
     std::printf("tracked       %zu of %zu frames (%d skipped)\n", animation.size(), frames.size(),
                 skipped);
@@ -391,6 +417,16 @@ Command add_deform_command(CLI::App& app) {
     c->add_flag("--json", a->json,
                 "Print JSON: per stage energy terms, iterations, RMSE, inlier ratio, seconds");
     c->add_flag("-q,--quiet", a->quiet, "No progress on stderr");
+    c->add_option("--init", a->init,
+                  "--sequence: each frame's start, 'articulated' (the previous result registered "
+                  "part by part onto the frame first, guarded by the previous start) or "
+                  "'previous'")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"articulated", "previous"}));
+    c->add_flag("--no-guard", a->no_guard,
+                "--sequence with --init articulated: keep the articulated start's result "
+                "without also registering from the previous result");
+    add_articulate_options(c, a->articulate);
     add_camera_options(c, a->camera, "Depth target: ");
     add_nonrigid_options(c, a->config);
     return {c, [a] {

@@ -3,6 +3,7 @@
 // against the known correspondence.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -16,8 +17,10 @@
 
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
+#include "tools/articulate_options.hpp"
 #include "tools/commands.hpp"
 #include "tools/deform_options.hpp"
+#include "trackers/articulate/sequence.hpp"
 #include "trackers/deform/nonrigid.hpp"
 #include "trackers/deform/perturb.hpp"
 
@@ -35,6 +38,9 @@ struct DeformBenchArgs {
     bool both = false;  // also without landmarks
     std::string markdown, json, dump, sequence;
     deform::NonRigidConfig config;
+    std::string init = "articulated";  // --sequence: each frame's start
+    bool no_guard = false;
+    articulate::ArticulateConfig articulate;  // of --init articulated
 };
 
 struct Pair {
@@ -133,39 +139,78 @@ int run_sequence_bench(const DeformBenchArgs& a) {
         std::fprintf(stderr, "deform-bench: no sequence under '%s'\n", dir.string().c_str());
         return 1;
     }
+    articulate::SequenceTrackConfig track;
+    track.init = articulate::parse_sequence_init(a.init);
+    track.guard = !a.no_guard;
+    track.articulate = a.articulate;
     const TriMesh first = read_mesh(files.front().string());
     deform::NonRigidRegistration reg(first, a.config);
     std::ostringstream md;
-    md << "| frame | visible RMSE % | visible median % | all RMSE % | seconds "
-          "|\n|---|---|---|---|---|\n";
-    std::printf("%-12s %8s %8s %8s %7s\n", "frame", "vis%", "vismed%", "all%", "s");
-    double worst = 0, total = 0;
+    md << "| frame | visible RMSE % | visible median % | all RMSE % | start kept | fit previous % "
+          "| fit articulated % | seconds |\n|---|---|---|---|---|---|---|---|\n";
+    std::printf("%-12s %8s %8s %8s %-11s %7s %7s %7s\n", "frame", "vis%", "vismed%", "all%", "kept",
+                "fitP%", "fitA%", "s");
+    nlohmann::json rows = nlohmann::json::array();
+    double worst = 0, total = 0, worst_all = 0;
     for (size_t k = 1; k < files.size(); ++k) {
         const TriMesh truth = read_mesh(files[k].string());
         std::vector<int> visible;
         const deform::Target target = deform::make_target(
             deform::render_view(truth, Eigen::Vector3d(-1, -0.3, 0.2), 320, 240, 2.0, &visible));
-        const deform::NonRigidResult r = reg.register_to(target, {});
+        const articulate::SequenceFrame f = articulate::track_frame(reg, target, track);
+        const deform::NonRigidResult& r = f.result;
         const deform::VertexError ev = deform::vertex_error(r.vertices, truth, visible);
         const deform::VertexError e = deform::vertex_error(r.vertices, truth);
         worst = std::max(worst, ev.rmse);
-        total += r.seconds;
-        std::printf("%-12s %8.3f %8.3f %8.3f %7.2f\n", files[k].stem().c_str(), ev.rmse, ev.median,
-                    e.rmse, r.seconds);
+        worst_all = std::max(worst_all, e.rmse);
+        total += f.seconds;
+        std::printf("%-12s %8.3f %8.3f %8.3f %-11s %7.3f %7.3f %7.2f\n", files[k].stem().c_str(),
+                    ev.rmse, ev.median, e.rmse, articulate::to_string(f.kept), 100 * f.fit_previous,
+                    100 * f.fit_articulated, f.seconds);
+        if (std::getenv("VSCAN_SEQUENCE_DEBUG")) {
+            const auto vis = [&](const std::vector<Eigen::Vector3d>& v) {
+                return v.empty() ? NAN : deform::vertex_error(v, truth, visible).rmse;
+            };
+            std::printf(
+                "    articulated start %.3f, other start's result %.3f (visible RMSE %%), "
+                "%zu parts, %.2f s\n",
+                vis(f.articulated_start), vis(f.other.vertices), f.parts, f.articulate_seconds);
+        }
+        if (!f.articulate_error.empty())
+            std::printf("    articulated start failed: %s\n", f.articulate_error.c_str());
         std::fflush(stdout);
-        char line[160];
-        std::snprintf(line, sizeof line, "| %s | %.2f | %.2f | %.2f | %.2f |\n",
-                      files[k].stem().c_str(), ev.rmse, ev.median, e.rmse, r.seconds);
+        char line[256];
+        std::snprintf(line, sizeof line, "| %s | %.2f | %.2f | %.2f | %s | %.3f | %.3f | %.2f |\n",
+                      files[k].stem().c_str(), ev.rmse, ev.median, e.rmse,
+                      articulate::to_string(f.kept), 100 * f.fit_previous, 100 * f.fit_articulated,
+                      f.seconds);
         md << line;
+        const auto number = [](double x) {
+            return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json();
+        };
+        rows.push_back({{"frame", files[k].stem().string()},
+                        {"visible_rmse_percent", ev.rmse},
+                        {"visible_median_percent", ev.median},
+                        {"rmse_percent", e.rmse},
+                        {"kept", articulate::to_string(f.kept)},
+                        {"fit_previous_percent", number(100 * f.fit_previous)},
+                        {"fit_articulated_percent", number(100 * f.fit_articulated)},
+                        {"parts", f.parts},
+                        {"articulate_seconds", f.articulate_seconds},
+                        {"seconds", f.seconds}});
         if (!a.dump.empty()) {
             const Pair p{a.sequence, files.front().filename().string(),
                          files[k].filename().string()};
             dump_errors(a.dump, p, "sequence", false, first, truth, r);
         }
     }
-    std::printf("worst visible RMSE %.3f %% over %zu frames, %.2f s a frame\n", worst,
-                files.size() - 1, total / double(files.size() - 1));
+    std::printf(
+        "worst visible RMSE %.3f %% (all vertices %.3f %%) over %zu frames, %.2f s a frame"
+        " (--init %s%s)\n",
+        worst, worst_all, files.size() - 1, total / double(files.size() - 1), a.init.c_str(),
+        track.guard ? "" : ", no guard");
     if (!a.markdown.empty()) write_file_atomically(a.markdown, md.str());
+    if (!a.json.empty()) write_file_atomically(a.json, rows.dump(2) + "\n");
     return 0;
 }
 
@@ -287,6 +332,16 @@ Command add_deform_bench_command(CLI::App& app) {
         "--sequence", a->sequence,
         "Instead of pairs: track the first frame of SET (e.g. horse_gallop) through all its "
         "frames, each a single depth view, and report the visible side's error per frame");
+    c->add_option("--init", a->init,
+                  "--sequence: each frame's start, 'articulated' (the previous result registered "
+                  "part by part onto the frame first, guarded by the previous start) or "
+                  "'previous'")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"articulated", "previous"}));
+    c->add_flag("--no-guard", a->no_guard,
+                "--sequence with --init articulated: keep the articulated start's result "
+                "without also registering from the previous result");
+    add_articulate_options(c, a->articulate);
     c->add_flag("--both", a->both, "Also run every case without landmarks");
     add_nonrigid_options(c, a->config);
     c->add_option("--markdown", a->markdown, "Write the table as Markdown");

@@ -109,12 +109,31 @@ const DeformationModel& NonRigidRegistration::model() const { return *model_; }
 void NonRigidRegistration::initialise(const std::vector<Eigen::Isometry3d>& vertex_motions) {
     if (vertex_motions.size() != model_->size())
         throw std::invalid_argument("initialise: " + std::to_string(vertex_motions.size()) +
-                                    " motions for " + std::to_string(model_->size()) +
-                                    " vertices");
+                                    " motions for " + std::to_string(model_->size()) + " vertices");
     std::vector<Eigen::Isometry3d> nodes;
     for (int v : model_->graph().node_vertex) nodes.push_back(vertex_motions[size_t(v)]);
     model_->set_node_motions(nodes);
 }
+
+void NonRigidRegistration::compose(const std::vector<Eigen::Isometry3d>& vertex_motions) {
+    if (vertex_motions.size() != model_->size())
+        throw std::invalid_argument("compose: " + std::to_string(vertex_motions.size()) +
+                                    " motions for " + std::to_string(model_->size()) + " vertices");
+    const DeformationGraph& g = model_->graph();
+    std::vector<Eigen::Isometry3d> nodes(g.nodes.size());
+    for (size_t j = 0; j < g.nodes.size(); ++j) {
+        // The node's motion now: x -> R_j (x - g_j) + g_j + t_j.
+        Eigen::Isometry3d current = Eigen::Isometry3d::Identity();
+        current.linear() = model_->rotation(int(j));
+        current.translation() = model_->node_position(int(j)) - current.linear() * g.nodes[j];
+        nodes[j] = vertex_motions[size_t(g.node_vertex[j])] * current;
+    }
+    model_->set_node_motions(nodes);
+}
+
+std::vector<double> NonRigidRegistration::state() const { return model_->state(); }
+
+void NonRigidRegistration::set_state(const std::vector<double>& state) { model_->set_state(state); }
 
 NonRigidResult NonRigidRegistration::register_to(const Target& target,
                                                  const std::vector<Landmark>& landmarks,

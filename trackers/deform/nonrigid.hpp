@@ -114,6 +114,15 @@ class NonRigidRegistration {
     /// articulated registration): every node takes the motion of the vertex it sits on.
     /// Throws std::invalid_argument unless there is one motion per source vertex.
     void initialise(const std::vector<Eigen::Isometry3d>& vertex_motions);
+    /// @brief Moves the current deformation on by a motion per source vertex: every node's
+    /// motion becomes the motion of the vertex it sits on, after its own (a sequence's next
+    /// frame started from the previous result moved part by part). Throws
+    /// std::invalid_argument unless there is one motion per source vertex.
+    void compose(const std::vector<Eigen::Isometry3d>& vertex_motions);
+    /// @brief The deformation (every node's rotation and translation), to try two starts of a
+    /// frame and keep one; set_state restores one that state() returned.
+    [[nodiscard]] std::vector<double> state() const;
+    void set_state(const std::vector<double>& state);
     [[nodiscard]] double diagonal() const { return diagonal_; }
 
   private:
