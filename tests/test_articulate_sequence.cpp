@@ -1,7 +1,7 @@
 // Sequence tracking with the articulated start (trackers/articulate/sequence.hpp): a hinged
 // pair of boxes whose hinge swings 45 degrees a frame (the far end moves 37 % of the diagonal
 // between frames, as a horse's leg does between the held gallop frames) is tracked within
-// 2.5 % of the diagonal with the articulated start and not (7 %) from the previous result; the
+// 2 % of the diagonal with the articulated start and not (7 %) from the previous result; the
 // guard keeps the better start; compose moves the deformation on by per-vertex motions; bad input
 // refused.
 #include <cmath>
@@ -61,37 +61,54 @@ double track_hinge(const SequenceTrackConfig& config, std::vector<SequenceInit>*
 
 TEST(ArticulatedSequence, LargeHingeMotionTrackedOnlyWithTheArticulatedStart) {
     // Measured (per-vertex RMSE, % of the diagonal, at 45 / 90 degrees): from the previous
-    // result 1.50 / 7.22; articulated, guarded: 1.50 (both starts fit the data equally, 0.141
-    // against 0.144 %, and the previous one is kept; the articulated one's result is 0.98) /
-    // 1.83 (articulated kept: its fit 0.145 against 0.79 %). The articulated start alone is
-    // 0.49 / 1.48: the non-rigid stages after it cost up to 0.5 % here (a Euclidean graph at
-    // the hinge of a point cloud).
+    // result 1.50 / 7.22. Articulated, guarded (margin 0, the default): 1.50 / 1.83; at 45
+    // degrees both starts fit the data alike (0.141 against 0.144 %) and the previous one is
+    // kept (the articulated one's result: 0.98), at 90 the articulated one (0.145 against
+    // 0.79 %). With a 5 % margin: 0.98 / 1.68, articulated both times. The articulated start
+    // alone is 0.49 / 1.48: the non-rigid stages after it cost up to 0.5 % here (a Euclidean
+    // graph at the hinge of a point cloud).
     SequenceTrackConfig articulated;
     std::vector<SequenceInit> kept;
     const double with = track_hinge(articulated, &kept);
     SequenceTrackConfig previous;
     previous.init = SequenceInit::Previous;
     const double without = track_hinge(previous);
-    EXPECT_LT(with, 0.025);
+    EXPECT_LT(with, 0.02);
     EXPECT_GT(without, 0.05);
-    EXPECT_GT(without, 2.5 * with);
+    EXPECT_GT(without, 3 * with);
     ASSERT_EQ(kept.size(), 2u);
+    EXPECT_EQ(kept[1], SequenceInit::Articulated);
+    // A tie goes to the articulated start with a margin.
+    SequenceTrackConfig margin;
+    margin.guard_margin = 0.05;
+    kept.clear();
+    EXPECT_LT(track_hinge(margin, &kept), 0.02);
+    ASSERT_EQ(kept.size(), 2u);
+    EXPECT_EQ(kept[0], SequenceInit::Articulated);
     EXPECT_EQ(kept[1], SequenceInit::Articulated);
 }
 
 TEST(ArticulatedSequence, GuardKeepsTheBetterFit) {
-    // A frame the previous result already fits: both starts land on it, the guard reports both
-    // fits and keeps the smaller.
+    // A frame the previous result already fits: both starts land on it; the guard reports both
+    // fits and keeps the previous start only where its fit is better by more than the margin.
     const auto source = hinged_boxes(0.0, 1);
-    deform::NonRigidRegistration reg(source.mesh, deform::NonRigidConfig{});
-    const SequenceFrame f = track_frame(reg, hinge_target(0.0, 5), SequenceTrackConfig{});
-    ASSERT_TRUE(std::isfinite(f.fit_previous));
-    ASSERT_TRUE(std::isfinite(f.fit_articulated));
-    EXPECT_LE(f.kept == SequenceInit::Articulated ? f.fit_articulated : f.fit_previous,
-              std::min(f.fit_previous, f.fit_articulated));
-    EXPECT_LT(hinge_rmse(source, f.result.vertices, 0.0, reg.diagonal()), 0.01);
-    EXPECT_GT(f.parts, 0u);
-    EXPECT_EQ(f.other.vertices.size(), source.mesh.n_vertices());
+    for (double margin : {0.0, 0.05}) {
+        SCOPED_TRACE(margin);
+        deform::NonRigidRegistration reg(source.mesh, deform::NonRigidConfig{});
+        SequenceTrackConfig config;
+        config.guard_margin = margin;
+        const SequenceFrame f = track_frame(reg, hinge_target(0.0, 5), config);
+        ASSERT_TRUE(std::isfinite(f.fit_previous));
+        ASSERT_TRUE(std::isfinite(f.fit_articulated));
+        EXPECT_EQ(f.kept == SequenceInit::Articulated,
+                  f.fit_articulated <= (1 + margin) * f.fit_previous);
+        EXPECT_LT(hinge_rmse(source, f.result.vertices, 0.0, reg.diagonal()), 0.01);
+        EXPECT_GT(f.parts, 0u);
+        EXPECT_EQ(f.other.vertices.size(), source.mesh.n_vertices());
+        // The registration is left at the kept result.
+        for (size_t i = 0; i < f.result.vertices.size(); ++i)
+            ASSERT_LT((reg.model().moved()[i] - f.result.vertices[i]).norm(), 1e-12) << i;
+    }
 }
 
 TEST(ArticulatedSequence, ComposeMovesTheCurrentDeformationOn) {

@@ -37,6 +37,7 @@ struct DeformArgs {
     deform::NonRigidConfig config;
     std::string init = "articulated";  // --sequence: each frame's start
     bool no_guard = false;
+    double guard_margin = 0.0;
     articulate::ArticulateConfig articulate;  // of --init articulated
 };
 
@@ -293,6 +294,7 @@ int run_sequence(const DeformArgs& a) {
     articulate::SequenceTrackConfig track;
     track.init = articulate::parse_sequence_init(a.init);
     track.guard = !a.no_guard;
+    track.guard_margin = a.guard_margin;
     track.articulate = a.articulate;
     ensure_writable_directory(a.output);
     ensure_writable_directory((fs::path(a.output) / "frames").string());
@@ -426,6 +428,11 @@ Command add_deform_command(CLI::App& app) {
     c->add_flag("--no-guard", a->no_guard,
                 "--sequence with --init articulated: keep the articulated start's result "
                 "without also registering from the previous result");
+    c->add_option("--guard-margin", a->guard_margin,
+                  "--sequence with --init articulated: the previous start is kept only when its "
+                  "data fit is better by more than this share")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     add_articulate_options(c, a->articulate);
     add_camera_options(c, a->camera, "Depth target: ");
     add_nonrigid_options(c, a->config);

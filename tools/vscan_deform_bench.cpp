@@ -40,6 +40,7 @@ struct DeformBenchArgs {
     deform::NonRigidConfig config;
     std::string init = "articulated";  // --sequence: each frame's start
     bool no_guard = false;
+    double guard_margin = 0.0;
     articulate::ArticulateConfig articulate;  // of --init articulated
 };
 
@@ -142,6 +143,7 @@ int run_sequence_bench(const DeformBenchArgs& a) {
     articulate::SequenceTrackConfig track;
     track.init = articulate::parse_sequence_init(a.init);
     track.guard = !a.no_guard;
+    track.guard_margin = a.guard_margin;
     track.articulate = a.articulate;
     const TriMesh first = read_mesh(files.front().string());
     deform::NonRigidRegistration reg(first, a.config);
@@ -341,6 +343,11 @@ Command add_deform_bench_command(CLI::App& app) {
     c->add_flag("--no-guard", a->no_guard,
                 "--sequence with --init articulated: keep the articulated start's result "
                 "without also registering from the previous result");
+    c->add_option("--guard-margin", a->guard_margin,
+                  "--sequence with --init articulated: the previous start is kept only when its "
+                  "data fit is better by more than this share")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     add_articulate_options(c, a->articulate);
     c->add_flag("--both", a->both, "Also run every case without landmarks");
     add_nonrigid_options(c, a->config);

@@ -137,7 +137,7 @@ SequenceFrame track_frame(deform::NonRigidRegistration& reg, const deform::Targe
         } catch (const std::exception&) {
             previous_ok = false;  // no overlap from the previous result: the articulated start
         }
-        if (!previous_ok || f.fit_articulated <= f.fit_previous) {
+        if (!previous_ok || f.fit_articulated <= (1.0 + config.guard_margin) * f.fit_previous) {
             f.other = std::move(f.result);
             f.result = std::move(articulated);
             f.kept = SequenceInit::Articulated;

@@ -35,6 +35,9 @@ struct SequenceTrackConfig {
     /// Also register from the previous result and keep the better fit (false: the
     /// articulated start's result always, unless articulation fails).
     bool guard = true;
+    /// The guard keeps the previous start only when its fit is better by more than this share
+    /// of it (0: whichever fits better; a tie goes to the articulated start).
+    double guard_margin = 0.0;
     /// data_fit's truncation, fraction of the template's diagonal (the default last gate of
     /// the non-rigid registration).
     double fit_truncation = 0.03;
