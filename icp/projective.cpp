@@ -44,6 +44,9 @@ struct Association {
     float noise_weighting = 0;        ///< exponent of sigma(1) / sigma(z) on the residual
     float model_z[4] = {0, 0, 0, 0};  ///< third row of T_model_world: z of a model point
     Eigen::Matrix3f R_world_model = Eigen::Matrix3f::Identity();  ///< model camera -> world
+    /// Rolling shutter: per source row, the motion that moves its points to the middle row's
+    /// camera (null: a global shutter).
+    const std::vector<Rigid>* row_motion = nullptr;
 };
 
 Association make_association(const Eigen::Isometry3d& T_world_source, const ProjectiveModel& model,
@@ -268,6 +271,18 @@ void accumulate_row(const Association& a, const SourceLevel& source, const Proje
             for (int c = 0; c < 3; ++c) b.p[c][k] = vertices[3 * (u0 + k) + c];
             for (int c = 0; c < 3; ++c) b.ns[c][k] = normals ? normals[3 * (u0 + k) + c] : 0.0f;
         }
+        if (a.row_motion) {
+            const Rigid& D = (*a.row_motion)[size_t(row)];
+            for (int k = 0; k < m; ++k) {
+                const float p[3] = {b.p[0][k], b.p[1][k], b.p[2][k]};
+                const float n[3] = {b.ns[0][k], b.ns[1][k], b.ns[2][k]};
+                for (int c = 0; c < 3; ++c) {
+                    b.p[c][k] =
+                        D.r[3 * c] * p[0] + D.r[3 * c + 1] * p[1] + D.r[3 * c + 2] * p[2] + D.t[c];
+                    b.ns[c][k] = D.r[3 * c] * n[0] + D.r[3 * c + 1] * n[1] + D.r[3 * c + 2] * n[2];
+                }
+            }
+        }
         project_block(a, m, b);
         for (int k = 0; k < m; ++k) {
             const int i = b.index[k];
@@ -374,7 +389,7 @@ void check_inputs(const std::vector<SourceLevel>& levels, const ProjectiveModel&
 
 Result align_projective(const std::vector<SourceLevel>& levels, const ProjectiveModel& model,
                         const Eigen::Isometry3d& T_world_camera_init,
-                        const ProjectiveIcpConfig& config) {
+                        const ProjectiveIcpConfig& config, const RollingShutter& rolling_shutter) {
     check_inputs(levels, model);
     const int num_levels = int(std::min(levels.size(), config.iterations.size()));
 
@@ -411,9 +426,31 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
             const Eigen::Vector3d pivot = T.translation();
             Association a = make_association(T, model, config, pivot);
             if (l > config.noise_max_level) a.noise_weighting = 0.0f;
+            // Rolling shutter: this iteration's motion since the previous frame, per row.
+            const Eigen::Isometry3d M = rolling_shutter.T_world_previous.inverse() * T;
+            const Eigen::AngleAxisd turn(M.rotation());
+            const auto row_motions = [&](int height) {
+                std::vector<Rigid> d;
+                d.reserve(size_t(height));
+                for (int v = 0; v < height; ++v) {
+                    const double tau = rolling_shutter.readout * ((v + 0.5) / height - 0.5);
+                    Eigen::Isometry3d D = Eigen::Isometry3d::Identity();
+                    D.linear() =
+                        Eigen::AngleAxisd(tau * turn.angle(), turn.axis()).toRotationMatrix();
+                    D.translation() = tau * M.translation();
+                    d.emplace_back(D);
+                }
+                return d;
+            };
             const auto pass = [&](const SourceLevel& src, const IntensityModel* I, bool geo) {
+                std::vector<Rigid> motion;
+                Association as = a;
+                if (rolling_shutter.readout > 0) {
+                    motion = row_motions(src.vertices->height);
+                    as.row_motion = &motion;
+                }
                 const auto row_fn = [&](int row, Systems& s) {
-                    accumulate_row(a, src, model, I, geo, row, s);
+                    accumulate_row(as, src, model, I, geo, row, s);
                 };
                 return reduce_rows<6, decltype(row_fn), Systems>(src.vertices->height, row_fn,
                                                                  config.deterministic);

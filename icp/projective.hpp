@@ -63,6 +63,21 @@ struct ProjectiveIcpConfig {
     int noise_max_level = 0;
 };
 
+/// @brief A rolling-shutter camera: its rows are exposed one after another, top first, over
+/// `readout` (a fraction of the time between the previous frame and this one), so under motion
+/// each row sees the scene from its own pose. With readout > 0, align_projective takes the
+/// camera to move at constant velocity from T_world_previous (the previous frame's pose, at the
+/// middle of its exposure) to the estimate T (this frame's middle row), and each source row v of
+/// h is first moved to where the middle row's camera would see it: p <- M^tau p with M =
+/// T_world_previous^-1 T and tau = readout ((v + 0.5) / h - 0.5) (Kerl, Stueckler, Cremers, ICCV
+/// 2015, model the same in a continuous-time trajectory). M follows the estimate at every
+/// iteration; its dependence on T is left out of the Jacobian (a fixed point, as the
+/// correspondences are).
+struct RollingShutter {
+    double readout = 0;  ///< 0: global shutter
+    Eigen::Isometry3d T_world_previous = Eigen::Isometry3d::Identity();
+};
+
 /// @brief Aligns source levels (finest first; levels[l] matches model resolution only at l = 0:
 /// the model is sampled at full resolution, with source pixels projected through model.K) to
 /// the model, starting at T_world_camera_init. Returns T_world_camera of the source.
@@ -97,6 +112,7 @@ struct ProjectiveIcpConfig {
 [[nodiscard]] Result align_projective(const std::vector<SourceLevel>& levels,
                                       const ProjectiveModel& model,
                                       const Eigen::Isometry3d& T_world_camera_init,
-                                      const ProjectiveIcpConfig& config = {});
+                                      const ProjectiveIcpConfig& config = {},
+                                      const RollingShutter& rolling_shutter = {});
 
 }  // namespace vscan::icp

@@ -93,12 +93,13 @@ nlohmann::json to_json(const RecoveryConfig& c) {
 }  // namespace
 
 nlohmann::json to_json(const ScanConfig& c) {
-    static_assert(field_count<ScanConfig>() == 10, "serialise the new ScanConfig field");
-    return {{"map", map_kind_name(c.map)},   {"min_depth", c.min_depth},
-            {"max_depth", c.max_depth},      {"volume", to_json(c.volume)},
-            {"surfels", to_json(c.surfels)}, {"preprocess", to_json(c.preprocess)},
-            {"icp", to_json(c.icp)},         {"raycast", to_json(c.raycast)},
-            {"gates", to_json(c.gates)},     {"recovery", to_json(c.recovery)}};
+    static_assert(field_count<ScanConfig>() == 11, "serialise the new ScanConfig field");
+    return {{"map", map_kind_name(c.map)},    {"min_depth", c.min_depth},
+            {"max_depth", c.max_depth},       {"volume", to_json(c.volume)},
+            {"surfels", to_json(c.surfels)},  {"preprocess", to_json(c.preprocess)},
+            {"icp", to_json(c.icp)},          {"rolling_shutter_ms", c.rolling_shutter_ms},
+            {"raycast", to_json(c.raycast)},  {"gates", to_json(c.gates)},
+            {"recovery", to_json(c.recovery)}};
 }
 
 std::string first_difference(const nlohmann::json& a, const nlohmann::json& b,

@@ -145,7 +145,12 @@ FrameResult Scanner::process(const Frame& frame) {
         const icp::ProjectiveModel model{&prediction_.vertices, &prediction_.normals, prediction_.K,
                                          prediction_.T_world_camera,
                                          photometric ? &model_intensity_ : nullptr};
-        out.icp = icp::align_projective(levels, model, T_last_, config_.icp);
+        // A rolling shutter's readout as a share of the time since the last tracked frame.
+        icp::RollingShutter rolling{0.0, T_last_};
+        if (config_.rolling_shutter_ms > 0 && frame.timestamp > t_last_)
+            rolling.readout = std::min(
+                1.0, 1e-3 * double(config_.rolling_shutter_ms) / (frame.timestamp - t_last_));
+        out.icp = icp::align_projective(levels, model, T_last_, config_.icp, rolling);
         // Motion gates scale with the time since the last tracked frame (lost frames, gaps).
         const double motion_scale = std::max(1.0, (frame.timestamp - t_last_) * config_.gates.fps);
         out.lost_reason = reject_reason(out.icp, T_last_, motion_scale);
@@ -156,9 +161,9 @@ FrameResult Scanner::process(const Frame& frame) {
             wide.max_distance = config_.recovery.max_distance;
             wide.max_normal_angle_deg = config_.recovery.max_normal_angle_deg;
             wide.iterations = config_.recovery.iterations;
-            const icp::Result coarse = icp::align_projective(levels, model, T_last_, wide);
+            const icp::Result coarse = icp::align_projective(levels, model, T_last_, wide, rolling);
             const icp::Result retry =
-                icp::align_projective(levels, model, coarse.transform, config_.icp);
+                icp::align_projective(levels, model, coarse.transform, config_.icp, rolling);
             if (reject_reason(retry, T_last_, motion_scale).empty()) {
                 out.icp = retry;
                 out.lost_reason.clear();

@@ -68,6 +68,11 @@ struct ScanConfig {
                                  .color_max_level = 1,
                                  .noise_weighting = 1.0f,
                                  .noise_max_level = 1};
+    /// The depth camera's rolling-shutter readout, milliseconds (0: a global shutter): the
+    /// time from its first row to its last. Tracking then moves each row to the middle row's
+    /// pose at the frame's own velocity (icp::RollingShutter). Off by default: it is a property
+    /// of the sensor, and a wrong value costs accuracy (docs/BENCHMARKS.md).
+    float rolling_shutter_ms = 0.0f;
     /// The prediction at level 1 (a quarter of the rays): tracking runs at that resolution.
     raycast::RaycastConfig raycast{.level = 1};
     TrackingGates gates;

@@ -464,3 +464,77 @@ TEST(IcpProjective, ZeroToleranceRunsEveryIteration) {
         EXPECT_EQ(r.iterations, 20) << "level " << level;
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Rolling shutter
+
+namespace {
+
+/// The camera pose of row v of h in a rolling-shutter frame: the middle row at T_mid, and the
+/// camera moving at the constant velocity that brought it from T_previous (the frame before,
+/// one frame interval earlier) to T_mid, rows read out over `readout` of that interval
+/// (the motion model of icp::RollingShutter).
+Eigen::Isometry3d row_pose(const Eigen::Isometry3d& T_previous, const Eigen::Isometry3d& T_mid,
+                           double readout, int v, int h) {
+    const Eigen::Isometry3d M = T_previous.inverse() * T_mid;
+    const Eigen::AngleAxisd turn(M.rotation());
+    const double tau = readout * ((v + 0.5) / h - 0.5);
+    Eigen::Isometry3d D = Eigen::Isometry3d::Identity();
+    D.linear() = Eigen::AngleAxisd(tau * turn.angle(), turn.axis()).toRotationMatrix();
+    D.translation() = tau * M.translation();
+    return T_mid * D;
+}
+
+/// Renders a rolling-shutter frame: each row from its own pose, in the middle row's camera
+/// frame (how the sensor reports it: one image, one frame).
+Maps render_rolling(const Scene& scene, const Intrinsics& K, const Eigen::Isometry3d& T_previous,
+                    const Eigen::Isometry3d& T_mid, double readout) {
+    Maps m = render(scene, K, T_mid);
+    for (int v = 0; v < K.height; ++v) {
+        const Eigen::Isometry3d T_row = row_pose(T_previous, T_mid, readout, v, K.height);
+        const Maps row = render(scene, K, T_row);
+        // The sensor reports each row's points in that row's own camera.
+        for (int u = 0; u < K.width; ++u) {
+            m.vertices(u, v) = row.vertices(u, v);
+            m.normals(u, v) = row.normals(u, v);
+        }
+    }
+    return m;
+}
+
+}  // namespace
+
+TEST(IcpProjective, RollingShutterFrameIsTrackedToItsMiddleRowsPose) {
+    // The camera turns 3 degrees and moves 5 cm between frames; this frame's rows are read out
+    // over the whole interval, so its top and bottom rows see the scene from poses a full
+    // frame's motion apart.
+    const Scene scene = corner_scene();
+    const Eigen::Isometry3d T_previous = pose_a(), T_mid = pose_b();
+    Problem p = make_problem(scene, T_previous, T_mid, 0.0, 3);
+    const double readout = 0.5;
+    for (int l = 0; l < 3; ++l)
+        p.source[size_t(l)] = render_rolling(scene, p.K.level(l), T_previous, T_mid, readout);
+
+    const Result global = align_projective(p.levels(), p.model(), T_previous);
+    const Result rolling = align_projective(p.levels(), p.model(), T_previous, {},
+                                            RollingShutter{readout, T_previous});
+    const double global_dt = translation_error(global.transform, T_mid);
+    const double global_dr = rotation_error_deg(global.transform, T_mid);
+    const double rolling_dt = translation_error(rolling.transform, T_mid);
+    const double rolling_dr = rotation_error_deg(rolling.transform, T_mid);
+    std::cout << "global shutter model: " << global_dt * 1e3 << " mm, " << global_dr
+              << " deg; rolling: " << rolling_dt * 1e3 << " mm, " << rolling_dr << " deg\n";
+    // Taken as a global-shutter frame, the skewed geometry biases the pose by millimetres;
+    // modelled, the middle row's pose comes back as from a global-shutter frame.
+    EXPECT_GT(global_dt, 3e-3);
+    EXPECT_LT(rolling_dt, 1e-3);
+    EXPECT_LT(rolling_dr, 0.05);
+    EXPECT_LT(rolling.rmse, 1e-3);
+
+    // A global-shutter frame is left as it was by readout 0.
+    const Problem plain = make_problem(scene, T_previous, T_mid);
+    const Result a = align_projective(plain.levels(), plain.model(), T_previous);
+    const Result b = align_projective(plain.levels(), plain.model(), T_previous, {},
+                                      RollingShutter{0.0, T_previous});
+    EXPECT_TRUE(a.transform.isApprox(b.transform, 0.0));
+}

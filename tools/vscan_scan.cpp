@@ -217,6 +217,12 @@ Command add_scan_command(CLI::App& app) {
                   "Kinect noise model")
         ->capture_default_str()
         ->check(CLI::Range(0.0, 2.0));
+    c->add_option("--rolling-shutter", a->config.rolling_shutter_ms,
+                  "The depth camera's rolling-shutter readout, ms from its first row to its last "
+                  "(0: global shutter): tracking moves each row to the middle row's pose at the "
+                  "frame's velocity")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1000.0));
     c->add_option("--prediction-level", a->config.raycast.level,
                   "Raycast the model at this pyramid level (0 full resolution, 1 half); "
                   "tracking runs at level 1 and coarser whatever the level")
