@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 
+#include "face_poses.hpp"
 #include "temp_dir.hpp"
 #include "trackers/face/face_model.hpp"
 #include "trackers/face/face_tracker.hpp"
@@ -22,26 +23,12 @@
 namespace vscan::face {
 namespace {
 
+using test::head_pose;
+using test::index_of;
+using test::kDeg;
+
 namespace fs = std::filesystem;
 using test_util::TempDir;
-
-constexpr double kDeg = M_PI / 180;
-
-int index_of(const std::vector<std::string>& names, const std::string& name) {
-    const auto it = std::find(names.begin(), names.end(), name);
-    return it == names.end() ? -1 : int(it - names.begin());
-}
-
-Eigen::Isometry3d head_pose(double yaw, double pitch = 0, double distance = 0.65,
-                            const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) {
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) *
-                  Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()) *
-                  Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))
-                     .matrix();
-    T.translation() = Eigen::Vector3d(0, 0, distance) + offset;
-    return T;
-}
 
 datasets::NoiseConfig exact() {
     datasets::NoiseConfig n;

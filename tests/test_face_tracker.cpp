@@ -11,6 +11,7 @@
 
 #include <gtest/gtest.h>
 
+#include "face_poses.hpp"
 #include "trackers/face/face_model.hpp"
 #include "trackers/face/face_tracker.hpp"
 #include "trackers/face/synth_face.hpp"
@@ -18,25 +19,9 @@
 namespace vscan::face {
 namespace {
 
-constexpr double kDeg = M_PI / 180;
-
-int index_of(const std::vector<std::string>& names, const std::string& name) {
-    const auto it = std::find(names.begin(), names.end(), name);
-    return it == names.end() ? -1 : int(it - names.begin());
-}
-
-/// The head facing the camera (model +z towards it, y up) at `distance`, turned by `yaw` about
-/// the camera's vertical and `pitch` about its horizontal axis.
-Eigen::Isometry3d head_pose(double yaw, double pitch = 0, double distance = 0.65,
-                            const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) {
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) *
-                  Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()) *
-                  Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()))
-                     .matrix();
-    T.translation() = Eigen::Vector3d(0, 0, distance) + offset;
-    return T;
-}
+using test::head_pose;
+using test::index_of;
+using test::kDeg;
 
 double translation_mm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
     return 1e3 * (a.translation() - b.translation()).norm();
