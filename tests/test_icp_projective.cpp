@@ -117,9 +117,10 @@ float texture(const Eigen::Vector3d& p) {
                  0.1 * std::sin(7.0 * p.z() + 5.0 * p.x()));
 }
 
-/// Renders camera-frame vertex and normal maps; depth noise (metres, along the ray) optional.
+/// Renders camera-frame vertex and normal maps; depth noise (metres, along the ray) optional;
+/// only row `only_row` when it is not negative (the others stay empty).
 Maps render(const Scene& scene, const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
-            double noise_sigma = 0, unsigned seed = 1) {
+            double noise_sigma = 0, unsigned seed = 1, int only_row = -1) {
     Maps m{PointMap(K.width, K.height, invalid_point()),
            PointMap(K.width, K.height, invalid_point()),
            Image<float>(K.width, K.height, std::numeric_limits<float>::quiet_NaN())};
@@ -127,7 +128,7 @@ Maps render(const Scene& scene, const Intrinsics& K, const Eigen::Isometry3d& T_
     std::normal_distribution<double> noise(0.0, noise_sigma);
     const Eigen::Matrix3d R = T_world_camera.linear();
     const Eigen::Vector3d o = T_world_camera.translation();
-    for (int v = 0; v < K.height; ++v)
+    for (int v = only_row < 0 ? 0 : only_row; v < (only_row < 0 ? K.height : only_row + 1); ++v)
         for (int u = 0; u < K.width; ++u) {
             const Eigen::Vector3d dc((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0);
             Hit hit;
@@ -492,7 +493,7 @@ Maps render_rolling(const Scene& scene, const Intrinsics& K, const Eigen::Isomet
     Maps m = render(scene, K, T_mid);
     for (int v = 0; v < K.height; ++v) {
         const Eigen::Isometry3d T_row = row_pose(T_previous, T_mid, readout, v, K.height);
-        const Maps row = render(scene, K, T_row);
+        const Maps row = render(scene, K, T_row, 0.0, 1, v);
         // The sensor reports each row's points in that row's own camera.
         for (int u = 0; u < K.width; ++u) {
             m.vertices(u, v) = row.vertices(u, v);
