@@ -5,6 +5,7 @@
 
 #include "tools/deform_options.hpp"
 #include "trackers/articulate/articulate.hpp"
+#include "trackers/articulate/sequence.hpp"
 
 namespace vscan::cli {
 
@@ -66,6 +67,43 @@ inline void add_articulate_options(CLI::App* c, articulate::ArticulateConfig& a)
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber)
         ->group(g);
+}
+
+/// How a sequence tracked frame by frame starts each frame (`vscan deform --sequence`,
+/// `vscan deform-bench --sequence`): the command-line form of articulate::SequenceTrackConfig.
+struct SequenceStartArgs {
+    std::string init = "articulated";
+    bool no_guard = false;
+    double guard_margin = 0.0;
+    articulate::ArticulateConfig articulate;  ///< of --init articulated
+
+    [[nodiscard]] articulate::SequenceTrackConfig config() const {
+        articulate::SequenceTrackConfig track;
+        track.init = articulate::parse_sequence_init(init);
+        track.guard = !no_guard;
+        track.guard_margin = guard_margin;
+        track.articulate = articulate;
+        return track;
+    }
+};
+
+/// --init, --no-guard, --guard-margin and the articulated registration's options.
+inline void add_sequence_start_options(CLI::App* c, SequenceStartArgs& s) {
+    c->add_option("--init", s.init,
+                  "--sequence: each frame's start, 'articulated' (the previous result registered "
+                  "part by part onto the frame first, guarded by the previous start) or "
+                  "'previous'")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"articulated", "previous"}));
+    c->add_flag("--no-guard", s.no_guard,
+                "--sequence with --init articulated: keep the articulated start's result "
+                "without also registering from the previous result");
+    c->add_option("--guard-margin", s.guard_margin,
+                  "--sequence with --init articulated: the previous start is kept only when its "
+                  "data fit is better by more than this share")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    add_articulate_options(c, s.articulate);
 }
 
 /// The deformation graph's options (as in `vscan deform`), for --refine nonrigid, in their own

@@ -35,10 +35,7 @@ struct DeformArgs {
     bool json = false, quiet = false;
     CameraArgs camera;
     deform::NonRigidConfig config;
-    std::string init = "articulated";  // --sequence: each frame's start
-    bool no_guard = false;
-    double guard_margin = 0.0;
-    articulate::ArticulateConfig articulate;  // of --init articulated
+    SequenceStartArgs start;  // --sequence: how each frame starts
 };
 
 bool is_depth_image(const std::string& path) {
@@ -291,11 +288,7 @@ int run_sequence(const DeformArgs& a) {
     if (!a.landmarks.empty())
         throw std::invalid_argument("--landmarks applies to a pair, not to --sequence");
     const Frames frames = list_frames(a);
-    articulate::SequenceTrackConfig track;
-    track.init = articulate::parse_sequence_init(a.init);
-    track.guard = !a.no_guard;
-    track.guard_margin = a.guard_margin;
-    track.articulate = a.articulate;
+    const articulate::SequenceTrackConfig track = a.start.config();
     ensure_writable_directory(a.output);
     ensure_writable_directory((fs::path(a.output) / "frames").string());
     deform::NonRigidRegistration reg(source, a.config);
@@ -366,17 +359,13 @@ int run_sequence(const DeformArgs& a) {
     for (size_t k = 1; k < times.size(); ++k)
         if (!(times[k] > times[k - 1])) times[k] = times[k - 1] + 1e-3;
     write_glb_animation((fs::path(a.output) / "animation.glb").string(), source, animation, times);
-    nlohmann::json report = {{"template", a.source},
-                             {"sequence", a.sequence},
-                             {"init", a.init},
-                             {"guard", track.guard},
-                             {"frames", frames.size()},
-                             {"tracked", animation.size()},
-                             {"skipped", skipped},
-                             {"nodes", reg.model().graph().nodes.size()},
-                             {"seconds", seconds},
-                             {"seconds_per_frame", seconds / double(frames.size())},
-                             {"per_frame", report_frames}};
+    nlohmann::json report = {
+        {"template", a.source},      {"sequence", a.sequence},
+        {"init", a.start.init},      {"guard", track.guard},
+        {"frames", frames.size()},   {"tracked", animation.size()},
+        {"skipped", skipped},        {"nodes", reg.model().graph().nodes.size()},
+        {"seconds", seconds},        {"seconds_per_frame", seconds / double(frames.size())},
+        {"per_frame", report_frames}};
     write_file_atomically((fs::path(a.output) / "report.json").string(), report.dump(2) + "\n");
     std::printf("tracked       %zu of %zu frames (%d skipped)\n", animation.size(), frames.size(),
                 skipped);
@@ -419,21 +408,7 @@ Command add_deform_command(CLI::App& app) {
     c->add_flag("--json", a->json,
                 "Print JSON: per stage energy terms, iterations, RMSE, inlier ratio, seconds");
     c->add_flag("-q,--quiet", a->quiet, "No progress on stderr");
-    c->add_option("--init", a->init,
-                  "--sequence: each frame's start, 'articulated' (the previous result registered "
-                  "part by part onto the frame first, guarded by the previous start) or "
-                  "'previous'")
-        ->capture_default_str()
-        ->check(CLI::IsMember({"articulated", "previous"}));
-    c->add_flag("--no-guard", a->no_guard,
-                "--sequence with --init articulated: keep the articulated start's result "
-                "without also registering from the previous result");
-    c->add_option("--guard-margin", a->guard_margin,
-                  "--sequence with --init articulated: the previous start is kept only when its "
-                  "data fit is better by more than this share")
-        ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
-    add_articulate_options(c, a->articulate);
+    add_sequence_start_options(c, a->start);
     add_camera_options(c, a->camera, "Depth target: ");
     add_nonrigid_options(c, a->config);
     return {c, [a] {

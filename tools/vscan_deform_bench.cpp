@@ -38,10 +38,7 @@ struct DeformBenchArgs {
     bool both = false;  // also without landmarks
     std::string markdown, json, dump, sequence;
     deform::NonRigidConfig config;
-    std::string init = "articulated";  // --sequence: each frame's start
-    bool no_guard = false;
-    double guard_margin = 0.0;
-    articulate::ArticulateConfig articulate;  // of --init articulated
+    SequenceStartArgs start;  // --sequence: how each frame starts
 };
 
 struct Pair {
@@ -140,11 +137,7 @@ int run_sequence_bench(const DeformBenchArgs& a) {
         std::fprintf(stderr, "deform-bench: no sequence under '%s'\n", dir.string().c_str());
         return 1;
     }
-    articulate::SequenceTrackConfig track;
-    track.init = articulate::parse_sequence_init(a.init);
-    track.guard = !a.no_guard;
-    track.guard_margin = a.guard_margin;
-    track.articulate = a.articulate;
+    const articulate::SequenceTrackConfig track = a.start.config();
     const TriMesh first = read_mesh(files.front().string());
     deform::NonRigidRegistration reg(first, a.config);
     std::ostringstream md;
@@ -209,7 +202,7 @@ int run_sequence_bench(const DeformBenchArgs& a) {
     std::printf(
         "worst visible RMSE %.3f %% (all vertices %.3f %%) over %zu frames, %.2f s a frame"
         " (--init %s%s)\n",
-        worst, worst_all, files.size() - 1, total / double(files.size() - 1), a.init.c_str(),
+        worst, worst_all, files.size() - 1, total / double(files.size() - 1), a.start.init.c_str(),
         track.guard ? "" : ", no guard");
     if (!a.markdown.empty()) write_file_atomically(a.markdown, md.str());
     if (!a.json.empty()) write_file_atomically(a.json, rows.dump(2) + "\n");
@@ -334,21 +327,7 @@ Command add_deform_bench_command(CLI::App& app) {
         "--sequence", a->sequence,
         "Instead of pairs: track the first frame of SET (e.g. horse_gallop) through all its "
         "frames, each a single depth view, and report the visible side's error per frame");
-    c->add_option("--init", a->init,
-                  "--sequence: each frame's start, 'articulated' (the previous result registered "
-                  "part by part onto the frame first, guarded by the previous start) or "
-                  "'previous'")
-        ->capture_default_str()
-        ->check(CLI::IsMember({"articulated", "previous"}));
-    c->add_flag("--no-guard", a->no_guard,
-                "--sequence with --init articulated: keep the articulated start's result "
-                "without also registering from the previous result");
-    c->add_option("--guard-margin", a->guard_margin,
-                  "--sequence with --init articulated: the previous start is kept only when its "
-                  "data fit is better by more than this share")
-        ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
-    add_articulate_options(c, a->articulate);
+    add_sequence_start_options(c, a->start);
     c->add_flag("--both", a->both, "Also run every case without landmarks");
     add_nonrigid_options(c, a->config);
     c->add_option("--markdown", a->markdown, "Write the table as Markdown");

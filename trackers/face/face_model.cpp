@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "icp/se3.hpp"
+#include "trackers/face/landmarks.hpp"
 
 namespace vscan::face {
 namespace {
@@ -353,13 +354,7 @@ BlendshapeRig read_blendshape_folder(const std::string& directory, double scale)
     if (rig.landmark_vertices.empty() && fs::exists(landmark_list)) {
         std::ifstream in(landmark_list);
         if (!in) throw std::runtime_error("cannot open '" + landmark_list.string() + "'");
-        std::string line;
-        size_t number = 0;
-        while (std::getline(in, line)) {
-            ++number;
-            if (!line.empty() && line.back() == '\r') line.pop_back();
-            const size_t first = line.find_first_not_of(" \t");
-            if (first == std::string::npos || line[first] == '#') continue;
+        for_each_content_line(in, [&](const std::string& line, size_t number) {
             std::istringstream s(line);
             long i = -1;
             std::string rest;
@@ -369,7 +364,7 @@ BlendshapeRig read_blendshape_folder(const std::string& directory, double scale)
                                          std::to_string(rig.neutral.size()) + "), found `" + line +
                                          "`");
             rig.landmark_vertices.push_back(int(i));
-        }
+        });
     }
     if (!rig.face_vertices.empty()) {
         // Keep the surface the face lies on: the connected pieces of the mesh that hold face

@@ -24,10 +24,8 @@ bool parse_value(const std::string& token, double& out) {
 
 }  // namespace
 
-Landmarks2D read_landmarks_file(const std::string& path, int expected) {
-    std::ifstream in(path);
-    if (!in) throw std::runtime_error("cannot open landmark file '" + path + "'");
-    Landmarks2D out;
+size_t for_each_content_line(std::istream& in,
+                             const std::function<void(const std::string&, size_t)>& line_fn) {
     std::string line;
     size_t number = 0;
     while (std::getline(in, line)) {
@@ -35,6 +33,16 @@ Landmarks2D read_landmarks_file(const std::string& path, int expected) {
         if (!line.empty() && line.back() == '\r') line.pop_back();
         const size_t first = line.find_first_not_of(" \t");
         if (first == std::string::npos || line[first] == '#') continue;
+        line_fn(line, number);
+    }
+    return number;
+}
+
+Landmarks2D read_landmarks_file(const std::string& path, int expected) {
+    std::ifstream in(path);
+    if (!in) throw std::runtime_error("cannot open landmark file '" + path + "'");
+    Landmarks2D out;
+    const size_t lines = for_each_content_line(in, [&](const std::string& line, size_t number) {
         const std::string where = path + ":" + std::to_string(number) + ": ";
         if (int(out.size()) == expected)
             throw std::runtime_error(where + "more landmark lines than the model's " +
@@ -51,9 +59,9 @@ Landmarks2D read_landmarks_file(const std::string& path, int expected) {
             throw std::runtime_error(where + "`" + line +
                                      "`: a landmark not seen is `nan nan`, both values");
         out.push_back(p);
-    }
+    });
     if (int(out.size()) != expected)
-        throw std::runtime_error(path + ":" + std::to_string(number + 1) + ": " +
+        throw std::runtime_error(path + ":" + std::to_string(lines + 1) + ": " +
                                  std::to_string(out.size()) +
                                  " landmark lines end the file, the model has " +
                                  std::to_string(expected) + " landmarks");

@@ -5,6 +5,8 @@
 /// (pixel centres at integers, as icp::PinholeView::project), or `nan nan` for a landmark not
 /// seen. Lines starting with `#` and blank lines are ignored.
 #include <cstdint>
+#include <functional>
+#include <istream>
 #include <string>
 #include <vector>
 
@@ -17,6 +19,12 @@
 namespace vscan::face {
 
 using Landmarks2D = std::vector<Eigen::Vector2d>;  ///< per model landmark; NaN: not seen
+
+/// Calls `line_fn(line, number)` for every line of `in` that is neither blank nor a `#` comment
+/// (a trailing CR dropped; number 1-based) and returns how many lines there were: the loop of the
+/// face's text files (landmark files, a model folder's landmarks.txt).
+size_t for_each_content_line(std::istream& in,
+                             const std::function<void(const std::string&, size_t)>& line_fn);
 
 /// Reads a landmark file of `expected` landmarks. Throws std::runtime_error naming the file and
 /// line of an unparsable number, a lone `nan`, an infinite value or a wrong count of lines.
