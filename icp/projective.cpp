@@ -427,9 +427,9 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
             Association a = make_association(T, model, config, pivot);
             if (l > config.noise_max_level) a.noise_weighting = 0.0f;
             // Rolling shutter: this iteration's motion since the previous frame, per row.
-            const Eigen::Isometry3d M = rolling_shutter.T_world_previous.inverse() * T;
-            const Eigen::AngleAxisd turn(M.rotation());
             const auto row_motions = [&](int height) {
+                const Eigen::Isometry3d M = rolling_shutter.T_world_previous.inverse() * T;
+                const Eigen::AngleAxisd turn(M.rotation());
                 std::vector<Rigid> d;
                 d.reserve(size_t(height));
                 for (int v = 0; v < height; ++v) {
