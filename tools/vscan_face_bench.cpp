@@ -23,6 +23,7 @@ struct FaceBenchArgs {
     int frames = 90, sequences = 2, calibrate = 0;
     bool noise = true, unknown_identity = false, landmarks = true;
     face::LandmarkSynthConfig landmark;
+    face::FaceAppearance appearance;
     std::string json;
     face::FaceTrackerConfig tracker;
 };
@@ -75,6 +76,33 @@ Command add_face_bench_command(CLI::App& app) {
     c->add_option("--rigid-landmarks", a->tracker.rigid_landmarks,
                   "The rigid stage uses the rigid landmarks too (0 or 1)")
         ->capture_default_str();
+    c->add_option("--photometric", a->tracker.photometric_weight,
+                  "Weight of the colour term (relative; 0: off)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--photometric-kernel", a->tracker.photometric_kernel,
+                  "Huber scale of the colour term, grey levels in [0, 1]")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--photometric-blur", a->tracker.photometric_blur_px,
+                  "Gaussian blur of the grey image, pixels")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--photometric-memory", a->tracker.photometric_memory,
+                  "Frames the colour term's model texture averages (1: the previous frame)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--rigid-photometric", a->tracker.rigid_photometric,
+                  "The rigid stage uses the colour term too (0 or 1)")
+        ->capture_default_str();
+    c->add_option("--texture-contrast", a->appearance.texture_contrast,
+                  "Contrast of the rendered skin texture (0: uniform skin)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--color-noise", a->appearance.color_noise,
+                  "Gaussian noise of the rendered colour, levels of 255")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_option("--json", a->json, "Write the figures as JSON");
     return {
         c, [a]() -> int {
@@ -124,11 +152,11 @@ Command add_face_bench_command(CLI::App& app) {
                 for (int n = 0; n < a->frames; ++n) {
                     if (a->calibrate > 0 && n == a->calibrate) tracker.set_calibrating(false);
                     const bool marks = a->landmarks && rig.landmarks() > 0;
-                    const FaceSynthFrame f = render_face(rig, truth[size_t(n)], sc.K, sc.noise,
-                                                         datasets::frame_seed(sc.seed, n),
-                                                         marks ? &a->landmark : nullptr);
-                    const FaceFrameResult r =
-                        tracker.track(f.depth, sc.K, std::nullopt, marks ? &f.landmarks : nullptr);
+                    const FaceSynthFrame f = render_face(
+                        rig, truth[size_t(n)], sc.K, sc.noise, datasets::frame_seed(sc.seed, n),
+                        marks ? &a->landmark : nullptr, a->appearance);
+                    const FaceFrameResult r = tracker.track(
+                        f.depth, sc.K, std::nullopt, marks ? &f.landmarks : nullptr, &f.color);
                     ms += r.ms;
                     rm += r.rmse_mm;
                     const FaceState& g = truth[size_t(n)];

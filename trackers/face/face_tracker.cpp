@@ -11,6 +11,7 @@
 #include "icp/correspondence.hpp"
 #include "icp/solver.hpp"
 #include "icp/terms.hpp"
+#include "trackers/face/photometric.hpp"
 
 namespace vscan::face {
 namespace {
@@ -68,6 +69,8 @@ FaceTracker::FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& conf
     }
     previous_.weights = Eigen::VectorXd::Zero(rig.expressions());
     previous_.identity = Eigen::VectorXd::Zero(rig.identities());
+    texture_.assign(data_points_, 0.0);
+    texture_count_.assign(data_points_, 0);
 }
 
 void FaceTracker::set_calibrating(bool on) {
@@ -82,7 +85,8 @@ void FaceTracker::set_calibrating(bool on) {
 
 FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& normals,
                                    const Intrinsics& K, const FaceState& start, bool temporal,
-                                   int iterations_scale, const Landmarks2D* landmarks) {
+                                   int iterations_scale, const Landmarks2D* landmarks,
+                                   const Photometric& photometric) {
     FaceFrameResult r;
     model_.set(start);
     // 2D landmarks: one observation per landmark seen, each weighted as maximum likelihood
@@ -108,6 +112,12 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
                                             float(config_.landmark_kernel_px)};
     const double landmark_variance_ratio =
         config_.landmark_weight * (1.5e-3 / 1.5) * (1.5e-3 / 1.5);
+    // The colour term, weighted as maximum likelihood against the depth term as the landmarks
+    // are: (sigma_depth / sigma_grey)^2 / N per point, sigma_grey = 0.02 of the grey range.
+    const icp::RobustKernel photometric_kernel{icp::KernelType::Huber,
+                                               float(config_.photometric_kernel)};
+    const double photometric_variance_ratio =
+        config_.photometric_weight * (1.5e-3 / 0.02) * (1.5e-3 / 0.02);
     const icp::ProjectiveSearch search(points, normals, K, 1);
     icp::DataTermConfig dc;
     dc.plane_weight = 1.0;
@@ -129,6 +139,17 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
                                          landmark_kernel);
         std::vector<icp::Term*> terms = {&data, &damping};
         if (config_.rigid_landmarks && seen_rigid.size() >= 3) terms.push_back(&marks);
+        std::vector<PhotometricTerm::Observation> rigid_colour;
+        if (photometric.grey && config_.rigid_photometric) {
+            std::vector<char> is_rigid(data_points_, 0);
+            for (size_t i : rigid_points_) is_rigid[i] = 1;
+            for (const auto& [i, c] : photometric.points)
+                if (is_rigid[i]) rigid_colour.push_back({i, c});
+        }
+        PhotometricTerm colour(
+            view, photometric.grey ? *photometric.grey : Image<float>(), rigid_colour,
+            photometric_variance_ratio / double(rigid_points_.size()), photometric_kernel);
+        if (!rigid_colour.empty()) terms.push_back(&colour);
         model_.set_frozen(true, true);
         sc.max_iterations = config_.rigid_iterations * iterations_scale;
         r.iterations += icp::minimise(model_, terms, sc).iterations;
@@ -168,6 +189,12 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     // The identity is free while calibrating, once a first frame has locked the pose.
     if (free_identity) terms.push_back(&identity_prior);
     if (!seen.empty()) terms.push_back(&marks);
+    std::vector<PhotometricTerm::Observation> colour_points;
+    for (const auto& [i, c] : photometric.points) colour_points.push_back({i, c});
+    const Image<float> no_image;
+    PhotometricTerm colour(view, photometric.grey ? *photometric.grey : no_image, colour_points,
+                           photometric_variance_ratio / double(data_points_), photometric_kernel);
+    if (photometric.grey && !colour_points.empty()) terms.push_back(&colour);
     model_.set_frozen(false, !free_identity);
     sc.max_iterations = config_.full_iterations * iterations_scale;
     const icp::SolverReport rep = icp::minimise(model_, terms, sc);
@@ -179,6 +206,11 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     r.face_found = r.matches >= 20;
     r.identity_fitted = free_identity;
     r.landmarks = int(seen.size());
+    if (photometric.grey && !colour_points.empty()) {
+        const icp::TermReport cr = colour.report(model_);
+        r.photometric = int(colour_points.size());
+        r.photometric_rmse = cr.rmse;
+    }
     if (!seen.empty()) {
         double e2 = 0;
         for (const auto& o : seen) {
@@ -191,9 +223,40 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     return r;
 }
 
+FaceTracker::Photometric FaceTracker::photometric_points(const Intrinsics& K,
+                                                         const Image<float>& grey) {
+    Photometric out;
+    if (!(config_.photometric_weight > 0) || grey.empty() || previous_grey_.empty() ||
+        previous_grey_.width != grey.width || previous_grey_.height != grey.height)
+        return out;
+    out.grey = &grey;
+    model_.set(previous_);
+    for (size_t i = 0; i < data_points_; ++i) {
+        const Eigen::Vector3d p = model_.point(i), n = model_.normal(i);
+        // Facing the camera (a grazing view smears the texture), and not hidden: the previous
+        // frame's depth at its pixel within 5 mm of it.
+        if (!(n.dot(p.normalized()) < -0.3) || !(p.z() > 0)) continue;
+        const double u = K.fx * p.x() / p.z() + K.cx, v = K.fy * p.y() / p.z() + K.cy;
+        const int iu = int(std::lround(u)), iv = int(std::lround(v));
+        if (iu < 0 || iv < 0 || iu >= previous_depth_.width || iv >= previous_depth_.height)
+            continue;
+        const float d = previous_depth_(iu, iv);
+        if (!(d > 0) || std::abs(double(d) - p.z()) > 0.005) continue;
+        double c = 0;
+        Eigen::Vector2d g;
+        if (!icp::sample_with_gradient(previous_grey_, u, v, c, g)) continue;
+        // The model's texture: a running mean over the last photometric_memory frames.
+        const int frames = texture_count_[i] =
+            std::min(texture_count_[i] + 1, std::max(1, config_.photometric_memory));
+        texture_[i] += (c - texture_[i]) / double(frames);
+        out.points.emplace_back(i, texture_[i]);
+    }
+    return out;
+}
+
 FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
                                    const std::optional<Eigen::Vector4i>& roi,
-                                   const Landmarks2D* landmarks) {
+                                   const Landmarks2D* landmarks, const ColorImage* color) {
     const auto t0 = std::chrono::steady_clock::now();
     if (landmarks && landmarks->size() != landmark_points_.size())
         throw std::invalid_argument("face tracker: " + std::to_string(landmarks->size()) +
@@ -211,8 +274,27 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
     r.state = previous_;
     if (mask.empty()) {
         have_previous_ = false;
+        previous_grey_ = Image<float>();
         return r;
     }
+    if (color && (color->width != d.width || color->height != d.height))
+        throw std::invalid_argument("face tracker: a colour image of " +
+                                    std::to_string(color->width) + "x" +
+                                    std::to_string(color->height) + " for depth of " +
+                                    std::to_string(d.width) + "x" + std::to_string(d.height));
+    // The grey image over the face's pixels and a margin (the face moves a few pixels a frame).
+    Image<float> grey;
+    if (color && config_.photometric_weight > 0) {
+        Eigen::Vector4i box(d.width, d.height, -1, -1);
+        for (int v = 0; v < d.height; ++v)
+            for (int u = 0; u < d.width; ++u)
+                if (mask(u, v))
+                    box = Eigen::Vector4i(std::min(box[0], u), std::min(box[1], v),
+                                          std::max(box[2], u), std::max(box[3], v));
+        box += Eigen::Vector4i(-20, -20, 20, 20);
+        grey = grey_image(*color, config_.photometric_blur_px, &box);
+    }
+    const Photometric photometric = have_previous_ ? photometric_points(K, grey) : Photometric();
     // The face's points and normals (central differences, facing the camera).
     PointMap points(d.width, d.height, invalid_point()),
         normals(d.width, d.height, invalid_point());
@@ -270,7 +352,7 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         start.weights = Eigen::VectorXd::Zero(rig_->expressions());
     }
     if (have_previous_) {
-        r = solve(points, normals, K, start, true, 1, landmarks);
+        r = solve(points, normals, K, start, true, 1, landmarks, photometric);
     } else {
         // First frame (or after the face was lost): a few head turns, longer iterations; the
         // best by RMSE with unmatched vertices counted against it.
@@ -287,7 +369,7 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
                 // Turned about the nose tip, which stays where it is.
                 s.pose.translation() = anchor + s.pose.linear() * start.pose.linear().transpose() *
                                                     (start.pose.translation() - anchor);
-                FaceFrameResult c = solve(points, normals, K, s, false, 4, landmarks);
+                FaceFrameResult c = solve(points, normals, K, s, false, 4, landmarks, photometric);
                 if (first || (c.face_found && score(c) < score(r))) r = c;
                 first = false;
             }
@@ -296,7 +378,8 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         r.rmse_mm > config_.fail_ratio * median(recent_rmse_)) {
         FaceState neutral = previous_;
         neutral.weights.setZero();
-        FaceFrameResult again = solve(points, normals, K, neutral, false, 1, landmarks);
+        FaceFrameResult again =
+            solve(points, normals, K, neutral, false, 1, landmarks, photometric);
         if (again.face_found && again.rmse_mm < r.rmse_mm) {
             r = again;
             r.reinitialised = true;
@@ -308,6 +391,8 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         if (calibrating_ && r.identity_fitted) identity_samples_.push_back(r.state.identity);
         previous_ = r.state;
         have_previous_ = true;
+        previous_grey_ = grey;
+        if (!grey.empty()) previous_depth_ = d;
         recent_rmse_.push_back(r.rmse_mm);
         if (recent_rmse_.size() > 30) recent_rmse_.erase(recent_rmse_.begin());
     }

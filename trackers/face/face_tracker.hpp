@@ -42,6 +42,16 @@ struct FaceTrackerConfig {
     double landmark_weight = 1;
     double landmark_kernel_px = 2;
     bool rigid_landmarks = true;
+    /// The colour term (photometric.hpp; 0: off): relative weight (see face_tracker.cpp), the
+    /// Huber scale on the grey residual ([0, 1]), the blur of the grey image (pixels), and
+    /// whether the rigid stage uses it too.
+    double photometric_weight = 0;
+    double photometric_kernel = 0.05;
+    double photometric_blur_px = 1.0;
+    /// The model's texture: each point's grey value is the running mean of what the last
+    /// `photometric_memory` frames saw at it (1: the previous frame alone).
+    int photometric_memory = 1;
+    bool rigid_photometric = false;
     /// The first frame's pose: model +z (the face's front) towards the camera, y up.
     bool facing_camera = true;
 };
@@ -55,6 +65,8 @@ struct FaceFrameResult {
     size_t matches = 0;
     int landmarks = 0;            ///< 2D landmarks in the fit (seen, and the term on)
     double landmark_rmse_px = 0;  ///< RMSE of their reprojection, pixels
+    int photometric = 0;          ///< model points in the colour term (0: not used)
+    double photometric_rmse = 0;  ///< RMSE of their grey residuals ([0, 1]), inliers
     int iterations = 0;
     double ms = 0;
 };
@@ -66,10 +78,12 @@ class FaceTracker {
     /// Tracks one frame (depth in metres). `roi` (x, y, w, h), if given, limits the face to it.
     /// `landmarks`, if given, are the frame's 2D landmarks (one per rig landmark, NaN where not
     /// seen; pixels of a camera with intrinsics K at the depth camera's pose); another count
-    /// throws std::invalid_argument.
+    /// throws std::invalid_argument. `color`, if given (registered to the depth, same size),
+    /// feeds the colour term from the second frame on (when photometric_weight > 0).
     FaceFrameResult track(const DepthImage& depth, const Intrinsics& K,
                           const std::optional<Eigen::Vector4i>& roi = std::nullopt,
-                          const Landmarks2D* landmarks = nullptr);
+                          const Landmarks2D* landmarks = nullptr,
+                          const ColorImage* color = nullptr);
     /// Calibration: while on, identity weights are free (fitted with the pose and expression)
     /// and each frame's identity is collected; switching it off sets their mean and holds it.
     void set_calibrating(bool on);
@@ -91,10 +105,21 @@ class FaceTracker {
     std::vector<Eigen::VectorXd> identity_samples_;
     std::vector<double> recent_rmse_;
     int reinitialisations_ = 0;
+    Image<float> previous_grey_;      // the last tracked frame's grey image (colour term)
+    DepthImage previous_depth_;       // and its depth, for the visibility of its model points
+    std::vector<double> texture_;     // per depth-term model point: grey, running mean
+    std::vector<int> texture_count_;  // frames in it
 
+    /// The colour term's observations: model points seen in the previous frame (facing the
+    /// camera, not hidden), each with the grey value there.
+    struct Photometric {
+        const Image<float>* grey = nullptr;
+        std::vector<std::pair<size_t, double>> points;
+    };
+    [[nodiscard]] Photometric photometric_points(const Intrinsics& K, const Image<float>& grey);
     FaceFrameResult solve(const PointMap& points, const PointMap& normals, const Intrinsics& K,
                           const FaceState& start, bool temporal, int iterations_scale,
-                          const Landmarks2D* landmarks);
+                          const Landmarks2D* landmarks, const Photometric& photometric);
 };
 
 }  // namespace vscan::face

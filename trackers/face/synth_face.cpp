@@ -1,5 +1,6 @@
 #include "trackers/face/synth_face.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -55,10 +56,68 @@ std::vector<FaceState> synth_face_motion(const BlendshapeRig& rig, const FaceSyn
     return out;
 }
 
+namespace {
+
+/// Value noise: a hashed value in [0, 1] per integer lattice point, interpolated (smoothstep).
+double lattice(int64_t x, int64_t y, int64_t z, uint64_t seed) {
+    uint64_t h = seed ^ (uint64_t(x) * 0x9E3779B97F4A7C15ull) ^
+                 (uint64_t(y) * 0xC2B2AE3D27D4EB4Full) ^ (uint64_t(z) * 0x165667B19E3779F9ull);
+    h ^= h >> 33;
+    h *= 0xFF51AFD7ED558CCDull;
+    h ^= h >> 33;
+    h *= 0xC4CEB9FE1A85EC53ull;
+    h ^= h >> 33;
+    return double(h >> 11) * 0x1.0p-53;
+}
+
+double value_noise(const Eigen::Vector3d& p, uint64_t seed) {
+    const Eigen::Vector3d f = p.array().floor();
+    const Eigen::Vector3d t = p - f;
+    const Eigen::Vector3d s = t.array() * t.array() * (3.0 - 2.0 * t.array());
+    const int64_t x = int64_t(f.x()), y = int64_t(f.y()), z = int64_t(f.z());
+    double out = 0;
+    for (int c = 0; c < 8; ++c) {
+        const int dx = c & 1, dy = (c >> 1) & 1, dz = c >> 2;
+        const double w =
+            (dx ? s.x() : 1 - s.x()) * (dy ? s.y() : 1 - s.y()) * (dz ? s.z() : 1 - s.z());
+        out += w * lattice(x + dx, y + dy, z + dz, seed);
+    }
+    return out;
+}
+
+}  // namespace
+
+std::vector<Eigen::Vector3f> skin_albedo(const BlendshapeRig& rig,
+                                         const FaceAppearance& appearance) {
+    const Eigen::Vector3f base(224, 186, 160);
+    std::vector<Eigen::Vector3f> out(rig.neutral.size(), base);
+    if (!(appearance.texture_contrast > 0)) return out;
+    const double wavelength[4] = {0.002, 0.004, 0.008, 0.016},
+                 amplitude[4] = {0.3, 0.3, 0.25, 0.15};
+    for (size_t v = 0; v < rig.neutral.size(); ++v) {
+        const Eigen::Vector3d p = rig.neutral[v].cast<double>();
+        double n = 0;
+        for (int o = 0; o < 4; ++o)
+            n += amplitude[o] * 2 * (value_noise(p / wavelength[o], uint64_t(o + 1)) - 0.5);
+        out[v] =
+            (base * float(1 + appearance.texture_contrast * n)).cwiseMax(0.0f).cwiseMin(255.0f);
+    }
+    return out;
+}
+
 FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state, const Intrinsics& K,
                            const datasets::NoiseConfig& noise, uint64_t noise_seed,
-                           const LandmarkSynthConfig* landmarks) {
-    const TriMesh mesh = face_mesh(rig, state);
+                           const LandmarkSynthConfig* landmarks, const FaceAppearance& appearance) {
+    TriMesh mesh = face_mesh(rig, state);
+    {
+        const auto albedo = skin_albedo(rig, appearance);
+        for (size_t v = 0; v < albedo.size() && v < mesh.n_vertices(); ++v) {
+            const Eigen::Vector3f& c = albedo[v];
+            mesh.set_color(TriMesh::VertexHandle(int(v)),
+                           TriMesh::Color(uint8_t(c.x() + 0.5f), uint8_t(c.y() + 0.5f),
+                                          uint8_t(c.z() + 0.5f)));
+        }
+    }
     const raycast::MeshScene scene(mesh);
     raycast::RenderOptions options;
     options.cull_back_faces = false;
@@ -67,6 +126,13 @@ FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state, con
     f.depth = noise.enabled ? datasets::apply_depth_noise(exact, K, noise, noise_seed, &scene)
                             : exact.depth;
     f.color = exact.color;
+    if (noise.enabled && appearance.color_noise > 0) {
+        std::mt19937_64 rng(noise_seed ^ 0x636F6C6F7572ull);  // its own stream ("colour")
+        std::normal_distribution<double> g(0, appearance.color_noise);
+        for (auto& c : f.color.data)
+            for (int ch = 0; ch < 3; ++ch)
+                c[ch] = uint8_t(std::clamp(std::lround(double(c[ch]) + g(rng)), 0l, 255l));
+    }
     if (landmarks)
         f.landmarks = project_landmarks(rig, state, K, exact.depth, *landmarks, noise_seed);
     return f;
@@ -172,9 +238,9 @@ void write_face_sequence(const std::string& directory, const BlendshapeRig& rig,
     coeffs.names = rig.names;
     for (int n = 0; n < int(states.size()); ++n) {
         const double stamp = config.start_time + n / config.fps;
-        const FaceSynthFrame f = render_face(rig, states[size_t(n)], config.K, config.noise,
-                                             datasets::frame_seed(config.seed, n),
-                                             landmarks ? &config.landmark : nullptr);
+        const FaceSynthFrame f = render_face(
+            rig, states[size_t(n)], config.K, config.noise, datasets::frame_seed(config.seed, n),
+            landmarks ? &config.landmark : nullptr, config.appearance);
         const std::string name = writer.write_frame(stamp, f.depth, f.color);
         if (landmarks)
             write_landmarks_file(

@@ -14,6 +14,17 @@
 
 namespace vscan::face {
 
+/// The rendered skin: a procedural albedo fixed to the neutral's vertices (so it moves with the
+/// skin), the base skin tone times 1 + contrast n, n a sum of value-noise octaves of 2, 4, 8 and
+/// 16 mm wavelength in [-1, 1] (blotches and freckles), and camera noise on the colour.
+struct FaceAppearance {
+    double texture_contrast = 0.2;  ///< 0: a uniform skin (no texture for the colour term)
+    double color_noise = 2.0;       ///< Gaussian, grey levels of 255 per channel (with noise)
+};
+/// The per-vertex colour (0..255) of `rig`'s skin under `appearance`.
+[[nodiscard]] std::vector<Eigen::Vector3f> skin_albedo(const BlendshapeRig& rig,
+                                                       const FaceAppearance& appearance);
+
 struct FaceSynthConfig {
     int frames = 90;
     uint32_t seed = 1;
@@ -25,6 +36,7 @@ struct FaceSynthConfig {
     Eigen::VectorXd identity;  ///< the rendered person's identity weights (empty: neutral)
     bool landmarks = true;     ///< write landmarks/<stem>.txt (when the rig has landmarks)
     LandmarkSynthConfig landmark;
+    FaceAppearance appearance;
 };
 
 /// Head poses (yaw up to 25 degrees, pitch 12, roll 6, a few centimetres of motion, facing the
@@ -38,12 +50,14 @@ struct FaceSynthFrame {
     ColorImage color;
     Landmarks2D landmarks;  ///< with `landmarks` given: one per rig landmark (NaN: not seen)
 };
-/// Renders one frame; with `landmarks`, also the rig's 2D landmarks (project_landmarks against
-/// the exact depth, noise drawn from `noise_seed`).
+/// Renders one frame (colour: skin_albedo, unlit, plus colour noise when `noise` is on); with
+/// `landmarks`, also the rig's 2D landmarks (project_landmarks against the exact depth, noise
+/// drawn from `noise_seed`).
 [[nodiscard]] FaceSynthFrame render_face(const BlendshapeRig& rig, const FaceState& state,
                                          const Intrinsics& K, const datasets::NoiseConfig& noise,
                                          uint64_t noise_seed,
-                                         const LandmarkSynthConfig* landmarks = nullptr);
+                                         const LandmarkSynthConfig* landmarks = nullptr,
+                                         const FaceAppearance& appearance = {});
 
 /// coefficients.csv: `timestamp,tx,ty,tz,qx,qy,qz,qw,<expression names>` (the head pose takes
 /// model coordinates into the camera frame, metres).
