@@ -411,8 +411,7 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
                 out.normals(u, v) = n;
                 out.depth(u, v) = t_hit;
                 if (config.compute_color) {
-                    const openvdb::Vec3f rgb = color_sampler.trilinear_any(q_hit);
-                    out.color(u, v) = to_rgb8({rgb.x(), rgb.y(), rgb.z()});
+                    out.color(u, v) = to_rgb8(tsdf::trilinear_color(color_sampler, q_hit));
                 }
             }
         }

@@ -60,11 +60,11 @@ void TsdfMap::load_state(std::istream& is) {
         throw std::runtime_error(std::string("TSDF map state unreadable: ") + e.what());
     }
     openvdb::FloatGrid::Ptr tsdf, weight;
-    openvdb::Vec3fGrid::Ptr color;
+    tsdf::ColorGrid::Ptr color;
     for (const auto& g : *grids) {
         if (g->getName() == "tsdf") tsdf = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
         if (g->getName() == "weight") weight = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        if (g->getName() == "color") color = openvdb::gridPtrCast<openvdb::Vec3fGrid>(g);
+        if (g->getName() == "color") color = tsdf::as_color_grid(g);
     }
     if (!tsdf || !weight || !color)
         throw std::runtime_error("TSDF map state lacks the tsdf / weight / color grids");

@@ -2,8 +2,11 @@
 // save / load.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <random>
+
+#include <openvdb/io/File.h>
 
 #include "random_draws.hpp"
 #include "test_tsdf_scenes.hpp"
@@ -210,10 +213,18 @@ TEST(TsdfVolume, ColourIsAveraged) {
                   Eigen::Isometry3d::Identity());
     vol.integrate(depth, ColorImage(K.width, K.height, Rgb8(100, 50, 250)), K,
                   Eigen::Isometry3d::Identity());
-    const openvdb::Vec3f c = vol.color->tree().getValue(openvdb::Coord(0, 0, 100));
-    EXPECT_NEAR(c.x(), 150.0f, 1e-3f);
-    EXPECT_NEAR(c.y(), 75.0f, 1e-3f);
-    EXPECT_NEAR(c.z(), 125.0f, 1e-3f);
+    const Eigen::Vector3f c = unpack_color(vol.color->tree().getValue(openvdb::Coord(0, 0, 100)));
+    EXPECT_EQ(c.x(), 150.0f);  // means on the quarter-level grid are exact
+    EXPECT_EQ(c.y(), 75.0f);
+    EXPECT_EQ(c.z(), 125.0f);
+    // A third frame: (150 * 2 + 0) / 3 = 100, (75 * 2 + 255) / 3 = 135, (125 * 2 + 1) / 3 =
+    // 83.67, stored to the nearest quarter (83.75).
+    vol.integrate(depth, ColorImage(K.width, K.height, Rgb8(0, 255, 1)), K,
+                  Eigen::Isometry3d::Identity());
+    const Eigen::Vector3f c3 = unpack_color(vol.color->tree().getValue(openvdb::Coord(0, 0, 100)));
+    EXPECT_EQ(c3.x(), 100.0f);
+    EXPECT_EQ(c3.y(), 135.0f);
+    EXPECT_EQ(c3.z(), 83.75f);
     EXPECT_THROW(
         vol.integrate(depth, ColorImage(10, 10, Rgb8(0, 0, 0)), K, Eigen::Isometry3d::Identity()),
         std::invalid_argument);
@@ -263,6 +274,41 @@ TEST(TsdfVolume, SaveLoadRoundTrip) {
         }
     }
     EXPECT_GT(compared, 50);
+}
+
+TEST(TsdfVolume, ColourCodeRoundsToQuarterLevelsAndClamps) {
+    EXPECT_EQ(unpack_color(pack_color(0.0f, 127.3f, 255.0f)),
+              Eigen::Vector3f(0.0f, 127.25f, 255.0f));
+    EXPECT_EQ(unpack_color(pack_color(12.125f, 12.124f, 12.376f)),
+              Eigen::Vector3f(12.25f, 12.0f, 12.5f));  // halves round up
+    EXPECT_EQ(unpack_color(pack_color(-3.0f, 300.0f, std::nanf(""))),
+              Eigen::Vector3f(0.0f, 255.0f, 0.0f));
+    EXPECT_GE(pack_color(255.0f, 255.0f, 255.0f), 0);  // the top bits stay clear
+}
+
+// A map written before the packed colour holds a Vec3f "color" grid: it loads, converted.
+TEST(TsdfVolume, LoadsAMapWithTheOlderFloatColourGrid) {
+    const Intrinsics K = make_intrinsics(160, 120, 131.25);
+    Volume vol;
+    const auto depth = render_depth(test::plane({0, 0, 1}, 1.0), K, Eigen::Isometry3d::Identity());
+    vol.integrate(depth, ColorImage(K.width, K.height, Rgb8(10, 20, 30)), K,
+                  Eigen::Isometry3d::Identity());
+    auto old = openvdb::Vec3fGrid::create(openvdb::Vec3f(0.0f));
+    old->setName("color");
+    old->setTransform(vol.tsdf->transform().copy());
+    old->tree().topologyUnion(vol.tsdf->tree());
+    for (auto it = old->tree().beginValueOn(); it; ++it) it.setValue({10.3f, 20.0f, 254.9f});
+    const auto path =
+        (std::filesystem::temp_directory_path() / "vscan_test_tsdf_old_colour.vdb").string();
+    openvdb::io::File(path).write({vol.tsdf, vol.weight, old});
+    const Volume back = Volume::load(path);
+    std::filesystem::remove(path);
+    ASSERT_TRUE(back.color);
+    EXPECT_EQ(back.color->activeVoxelCount(), vol.tsdf->activeVoxelCount());
+    EXPECT_EQ(back.color->tree().leafCount(), vol.tsdf->tree().leafCount());
+    EXPECT_EQ(unpack_color(back.color->tree().getValue(openvdb::Coord(0, 0, 100))),
+              Eigen::Vector3f(10.25f, 20.0f, 255.0f));
+    EXPECT_EQ(back.color->tree().getValue(openvdb::Coord(0, 0, 0)), 0);  // unobserved: black
 }
 
 TEST(TsdfVolume, CloneIsIndependent) {

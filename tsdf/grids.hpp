@@ -11,7 +11,7 @@
 namespace vscan::tsdf {
 
 using FloatLeaf = openvdb::FloatTree::LeafNodeType;
-using ColorLeaf = openvdb::Vec3fTree::LeafNodeType;
+using ColorLeaf = ColorGrid::TreeType::LeafNodeType;
 constexpr int kLeafDim = 8;  // FloatTree leaves are 8^3 voxels
 
 /// openvdb::initialize() once per process: it registers the grid types that files name.

@@ -104,10 +104,12 @@ Eigen::Vector3f voxel_gradient(FloatAccessor& acc, const openvdb::Coord& g, floa
     return grad;
 }
 
-openvdb::Vec3f voxel_color(Vec3fAccessor& acc, const openvdb::Coord& g) { return acc.getValue(g); }
+Eigen::Vector3f voxel_color(ColorAccessor& acc, const openvdb::Coord& g) {
+    return unpack_color(acc.getValue(g));
+}
 
 void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight,
-               Vec3fAccessor& color, float min_weight, float voxel_size, const EdgeKeys& key,
+               ColorAccessor& color, float min_weight, float voxel_size, const EdgeKeys& key,
                Block& b, LeafMesh& out) {
     load_block(leaf, tsdf, weight, min_weight, b);
     const openvdb::Coord o = leaf.origin();
@@ -137,9 +139,7 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
                                               t * voxel_gradient(tsdf, g1, f1);
                     const float len = n.norm();
                     v.normal = len > 0 ? Eigen::Vector3f(n / len) : Eigen::Vector3f::Zero();
-                    const openvdb::Vec3f c =
-                        voxel_color(color, g0) * (1.0f - t) + voxel_color(color, g1) * t;
-                    v.color = {c.x(), c.y(), c.z()};
+                    v.color = voxel_color(color, g0) * (1.0f - t) + voxel_color(color, g1) * t;
                     out.keys.push_back(key(g0, a));
                     out.vertices.push_back(v);
                 }
@@ -205,7 +205,7 @@ MeshArrays Volume::extract_mesh_arrays(float min_weight) const {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 16), [&](const auto& r) {
         FloatAccessor tsdf_acc(tsdf->tree());
         FloatAccessor weight_acc(weight->tree());
-        Vec3fAccessor color_acc(color->tree());
+        ColorAccessor color_acc(color->tree());
         Block block;
         for (size_t i = r.begin(); i != r.end(); ++i) {
             if (leaves[i]->isEmpty()) continue;

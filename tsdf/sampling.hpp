@@ -9,10 +9,11 @@
 #include <openvdb/openvdb.h>
 #include <Eigen/Core>
 
+#include "tsdf/color.hpp"
+
 namespace vscan::tsdf {
 
 using FloatAccessor = openvdb::FloatGrid::ConstUnsafeAccessor;
-using Vec3fAccessor = openvdb::Vec3fGrid::ConstUnsafeAccessor;
 
 /// Integer cell (min corner) and fractional position of an index-space point.
 struct Cell {
@@ -234,14 +235,6 @@ class Sampler {
         return true;
     }
 
-    /// Trilinear value at q whatever the voxels' states (for colour).
-    [[nodiscard]] Value trilinear_any(const Eigen::Vector3f& q) {
-        const Cell c = cell_of(q);
-        Value v[8];
-        corners<false>(c.ijk, v);
-        return blend(v, c.fx, c.fy, c.fz);
-    }
-
   private:
     using Mask = typename Leaf::NodeMaskType;
     struct Slot {
@@ -297,7 +290,18 @@ class Sampler {
 };
 
 using FloatSampler = Sampler<openvdb::FloatGrid>;
-using ColorSampler = Sampler<openvdb::Vec3fGrid>;
+using ColorSampler = Sampler<ColorGrid>;
+
+/// Trilinear colour at index-space point q whatever the voxels' states (unobserved voxels are
+/// black), in grey levels.
+[[nodiscard]] inline Eigen::Vector3f trilinear_color(ColorSampler& s, const Eigen::Vector3f& q) {
+    const Cell c = cell_of(q);
+    int32_t code[8];
+    s.corners<false>(c.ijk, code);
+    Eigen::Vector3f v[8];
+    for (int k = 0; k < 8; ++k) v[k] = unpack_color(code[k]);
+    return blend(v, c.fx, c.fy, c.fz);
+}
 
 /// TSDF gradient (per voxel) at index-space point q: central differences of trilinear samples
 /// at +-1 voxel, i.e. the trilinear blend of the voxels' central differences, read as 12 runs

@@ -48,7 +48,7 @@ Volume::Volume(const VolumeConfig& config) : config_(config) {
     initialize_openvdb();
     tsdf = make_grid<openvdb::FloatGrid>("tsdf", config_.voxel_size, config_.truncation);
     weight = make_grid<openvdb::FloatGrid>("weight", config_.voxel_size, 0.0f);
-    color = make_grid<openvdb::Vec3fGrid>("color", config_.voxel_size, openvdb::Vec3f(0.0f));
+    color = make_grid<ColorGrid>("color", config_.voxel_size, 0);
 }
 
 IntegrateStats Volume::integrate(const DepthImage& depth, const ColorImage& color_image,

@@ -9,6 +9,7 @@
 #include "io/image.hpp"
 #include "io/intrinsics.hpp"
 #include "io/mesh.hpp"
+#include "tsdf/color.hpp"
 
 namespace vscan::tsdf {
 
@@ -97,7 +98,7 @@ class Volume {
     openvdb::FloatGrid::Ptr tsdf;    ///< signed distance in metres, clamped to [-trunc, trunc];
                                      ///< background +trunc
     openvdb::FloatGrid::Ptr weight;  ///< accumulated weight (0 = unobserved), background 0
-    openvdb::Vec3fGrid::Ptr color;   ///< RGB in [0, 255], weighted like the distance
+    ColorGrid::Ptr color;            ///< RGB packed (tsdf/color.hpp), weighted like the distance
 
   private:
     VolumeConfig config_;

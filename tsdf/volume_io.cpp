@@ -19,6 +19,28 @@ float read_float_meta(const openvdb::MetaMap& meta, const std::string& name, flo
 
 }  // namespace
 
+ColorGrid::Ptr as_color_grid(const openvdb::GridBase::Ptr& grid) {
+    if (auto packed = openvdb::gridPtrCast<ColorGrid>(grid)) return packed;
+    const auto old = openvdb::gridPtrCast<openvdb::Vec3fGrid>(grid);
+    if (!old) return nullptr;
+    // Maps written before the packed colour: the same leaves and active states, each voxel's
+    // three floats rounded to the packed code.
+    auto tree = std::make_shared<ColorGrid::TreeType>(old->tree(), 0, openvdb::TopologyCopy());
+    for (auto leaf = tree->beginLeaf(); leaf; ++leaf) {
+        const auto* from = old->tree().probeConstLeaf(leaf->origin());
+        if (!from) continue;
+        for (openvdb::Index i = 0; i < ColorLeaf::SIZE; ++i) {
+            const openvdb::Vec3f& c = from->getValue(i);
+            leaf->setValueOnly(i, pack_color(c.x(), c.y(), c.z()));
+        }
+    }
+    auto packed = ColorGrid::create(tree);
+    packed->setName(old->getName());
+    packed->setTransform(old->transform().copy());
+    packed->setGridClass(openvdb::GRID_UNKNOWN);
+    return packed;
+}
+
 void Volume::save(const std::string& path) const {
     try {
         openvdb::io::File file(path);
@@ -54,7 +76,7 @@ Volume Volume::load(const std::string& path) {
         Volume volume(cfg);
         auto tsdf_grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid("tsdf"));
         auto weight_grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid("weight"));
-        auto color_grid = openvdb::gridPtrCast<openvdb::Vec3fGrid>(file.readGrid("color"));
+        auto color_grid = as_color_grid(file.readGrid("color"));
         file.close();
         if (!tsdf_grid || !weight_grid || !color_grid) {
             throw std::runtime_error("grids tsdf/weight/color missing or of the wrong type");

@@ -46,7 +46,7 @@ struct LeafUpdate {
     float u_max = 0, v_max = 0;
     float* tv = nullptr;
     float* wv = nullptr;
-    openvdb::Vec3f* cv = nullptr;  // null without a colour image
+    int32_t* cv = nullptr;  // packed colour (tsdf/color.hpp); null without a colour image
 };
 
 LeafUpdate prepare_leaf(const LeafTriple& leaf, const FrameData& f, const VolumeConfig& cfg) {
@@ -100,7 +100,7 @@ void update_leaf_scalar(const LeafTriple& leaf, const FrameData& f, const Volume
     const float u_max = L.u_max, v_max = L.v_max;
     float* tv = L.tv;
     float* wv = L.wv;
-    openvdb::Vec3f* cv = L.cv;
+    int32_t* cv = L.cv;
     for (int x = 0; x < kLeafDim; ++x) {
         // The 64 voxels of one x make one mask word: their active bits are set in one go.
         uint64_t updated = 0;
@@ -142,7 +142,11 @@ void update_leaf_scalar(const LeafTriple& leaf, const FrameData& f, const Volume
                 tv[n] = (tv[n] * w + obs * wm) * inv;
                 if (cv) {
                     const Rgb8& c = f.color->data[pixel];
-                    cv[n] = (cv[n] * w + openvdb::Vec3f(c[0], c[1], c[2]) * wm) * inv;
+                    float fused[3];
+                    for (int k = 0; k < 3; ++k) {
+                        fused[k] = (color_channel(cv[n], k) * w + float(c[k]) * wm) * inv;
+                    }
+                    cv[n] = pack_color(fused[0], fused[1], fused[2]);
                 }
                 wv[n] = std::min(w_new, L.max_weight);
                 updated |= uint64_t(1) << (n & 63);
@@ -183,39 +187,34 @@ __attribute__((target("avx2"))) inline __m256 gather(const float* base, __m256i 
     return _mm256_mask_i32gather_ps(_mm256_setzero_ps(), base, index, mask, 4);
 }
 
-/// One colour channel of update_colour8: the byte at `shift` of each lane's pixel, fused.
-__attribute__((target("avx2"))) inline __m256 fuse_channel(__m256 old, __m256i bytes, int shift,
-                                                           __m256 live, __m256 w, __m256 wm,
-                                                           __m256 inv) {
+/// One colour channel of update_colour8: the channel's code in each lane's packed `old` and
+/// its byte of the lane's pixel, fused as the scalar loop does and rounded as
+/// color_channel_code does (min(max(int(4 c + 0.5), 0), 1020)). Lanes that are not live
+/// compute garbage too; the caller keeps their old code.
+template <int Channel>
+__attribute__((target("avx2"))) inline __m256i fuse_channel(__m256i old, __m256i bytes, __m256 w,
+                                                            __m256 wm, __m256 inv) {
+    const __m256 previous =
+        _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32(old, 10 * Channel),
+                                                          _mm256_set1_epi32(1023))),
+                      _mm256_set1_ps(1.0f / kColorSteps));
     const __m256 value = _mm256_cvtepi32_ps(
-        _mm256_and_si256(_mm256_srli_epi32(bytes, shift), _mm256_set1_epi32(0xff)));
+        _mm256_and_si256(_mm256_srli_epi32(bytes, 8 * Channel), _mm256_set1_epi32(0xff)));
     const __m256 fused =
-        _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(old, w), _mm256_mul_ps(value, wm)), inv);
-    return _mm256_blendv_ps(old, fused, live);
+        _mm256_mul_ps(_mm256_add_ps(_mm256_mul_ps(previous, w), _mm256_mul_ps(value, wm)), inv);
+    const __m256i code = _mm256_cvttps_epi32(
+        _mm256_add_ps(_mm256_mul_ps(fused, _mm256_set1_ps(kColorSteps)), _mm256_set1_ps(0.5f)));
+    return _mm256_min_epi32(_mm256_max_epi32(code, _mm256_setzero_si256()),
+                            _mm256_set1_epi32(kColorMax));
 }
 
-/// The colour update of one row: 8 Vec3f (24 floats, x y z interleaved) become one vector per
-/// channel and back, and each channel gets the scalar loop's (c * w + rgb * wm) * inv. Channel
-/// k of voxel i is float 3i + k of the row: for each k the 8 lanes (3i + k) % 8 are distinct, so
-/// two blends pick the channel's floats from the 3 loads and one permute puts them in order.
-__attribute__((target("avx2"))) inline void update_colour8(float* row, const uint8_t* rgb,
+/// The colour update of one row of 8 packed colours: each channel gets the scalar loop's
+/// (c * w + rgb * wm) * inv, and the lanes that are not live keep their code.
+__attribute__((target("avx2"))) inline void update_colour8(int32_t* row, const uint8_t* rgb,
                                                            __m256i pixel, __m256 live, __m256 w,
                                                            __m256 wm, __m256 inv) {
-    static_assert(sizeof(openvdb::Vec3f) == 3 * sizeof(float) && sizeof(Rgb8) == 3);
-    const __m256 c0 = _mm256_loadu_ps(row), c1 = _mm256_loadu_ps(row + 8),
-                 c2 = _mm256_loadu_ps(row + 16);
-    // Channel k's float of voxel i sits in lane perm_k[i]; perm_0 and perm_2 are their own
-    // inverses, perm_1's inverse is back_1.
-    const __m256i perm_0 = _mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5),
-                  perm_1 = _mm256_setr_epi32(1, 4, 7, 2, 5, 0, 3, 6),
-                  back_1 = _mm256_setr_epi32(5, 0, 3, 6, 1, 4, 7, 2),
-                  perm_2 = _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7);
-    const __m256 old_r =
-        _mm256_permutevar8x32_ps(_mm256_blend_ps(_mm256_blend_ps(c0, c1, 0x92), c2, 0x24), perm_0);
-    const __m256 old_g =
-        _mm256_permutevar8x32_ps(_mm256_blend_ps(_mm256_blend_ps(c0, c1, 0x24), c2, 0x49), perm_1);
-    const __m256 old_b =
-        _mm256_permutevar8x32_ps(_mm256_blend_ps(_mm256_blend_ps(c0, c1, 0x49), c2, 0x92), perm_2);
+    static_assert(sizeof(Rgb8) == 3);
+    const __m256i old = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(row));
     // The 3 bytes of pixel p, read as 4 bytes ending at byte 3p + 2 (starting at 0 for p = 0),
     // so that no read passes either end of the image.
     const __m256i at = _mm256_add_epi32(_mm256_add_epi32(pixel, pixel), pixel);
@@ -225,15 +224,12 @@ __attribute__((target("avx2"))) inline void update_colour8(float* row, const uin
         _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), reinterpret_cast<const int*>(rgb), from,
                                     _mm256_castps_si256(live), 1),
         _mm256_slli_epi32(_mm256_sub_epi32(at, from), 3));
-    const __m256 r =
-        _mm256_permutevar8x32_ps(fuse_channel(old_r, bytes, 0, live, w, wm, inv), perm_0);
-    const __m256 g =
-        _mm256_permutevar8x32_ps(fuse_channel(old_g, bytes, 8, live, w, wm, inv), back_1);
-    const __m256 b =
-        _mm256_permutevar8x32_ps(fuse_channel(old_b, bytes, 16, live, w, wm, inv), perm_2);
-    _mm256_storeu_ps(row, _mm256_blend_ps(_mm256_blend_ps(r, g, 0x92), b, 0x24));
-    _mm256_storeu_ps(row + 8, _mm256_blend_ps(_mm256_blend_ps(r, g, 0x24), b, 0x49));
-    _mm256_storeu_ps(row + 16, _mm256_blend_ps(_mm256_blend_ps(r, g, 0x49), b, 0x92));
+    const __m256i packed = _mm256_or_si256(
+        _mm256_or_si256(fuse_channel<0>(old, bytes, w, wm, inv),
+                        _mm256_slli_epi32(fuse_channel<1>(old, bytes, w, wm, inv), 10)),
+        _mm256_slli_epi32(fuse_channel<2>(old, bytes, w, wm, inv), 20));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(row),
+                        _mm256_blendv_epi8(old, packed, _mm256_castps_si256(live)));
 }
 
 __attribute__((target("avx2"))) void update_leaf_avx2(const LeafTriple& leaf, const FrameData& f,
@@ -348,7 +344,7 @@ __attribute__((target("avx2"))) void update_leaf_avx2(const LeafTriple& leaf, co
             _mm256_storeu_ps(L.tv + base, _mm256_blendv_ps(t, t_new, live));
             _mm256_storeu_ps(L.wv + base, _mm256_blendv_ps(w, std_min(w_new, max_weight), live));
             if (L.cv) {
-                update_colour8(reinterpret_cast<float*>(L.cv + base), rgb, pixel, live, w, wm, inv);
+                update_colour8(L.cv + base, rgb, pixel, live, w, wm, inv);
             }
             updated |= uint64_t(lanes) << (y << 3);
         }
