@@ -35,6 +35,7 @@ struct BenchArgs {
     std::vector<std::string> perturbations = {"clean"};
     std::string pairs = "all";  // all, or a stride "stepN" (frame i with i + N)
     int max_pairs = 0;
+    std::vector<std::string> only;  // keep only pairs named SOURCE:TARGET (file names)
     std::string json, markdown, refine = "rigid";
     articulate::ArticulateConfig config;
     deform::NonRigidConfig nonrigid;
@@ -123,15 +124,23 @@ double noise_percent(const std::string& kind) {
 struct Row {
     std::string set, source, target, perturbation;
     double within5 = 0, oracle = 0, median = 0, hausdorff = 0, seconds = 0;
+    double hausdorff95 = 0;  ///< the 95th percentile of both ways' distances
+    double floor = 0;        ///< Hausdorff of the source points at their true places
+    double from_target = 0;  ///< the target -> result way alone
     int parts = 0;
 };
 
-double hausdorff_one_way(const std::vector<Eigen::Vector3f>& from, const icp::KdTreeSearch& to) {
+/// Distances from each point of `from` to its nearest in `to` (appended); returns the largest.
+double hausdorff_one_way(const std::vector<Eigen::Vector3f>& from, const icp::KdTreeSearch& to,
+                         std::vector<double>* all = nullptr) {
     double worst = 0;
     for (const auto& p : from) {
         icp::Match m;
-        if (to.find(p, std::numeric_limits<float>::infinity(), m))
-            worst = std::max(worst, double(std::sqrt(m.distance_sq)));
+        if (to.find(p, std::numeric_limits<float>::infinity(), m)) {
+            const double d = double(std::sqrt(m.distance_sq));
+            worst = std::max(worst, d);
+            if (all) all->push_back(d);
+        }
     }
     return worst;
 }
@@ -193,9 +202,25 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
     icp::PointCloud moved_cloud;
     moved_cloud.points = moved;
     const icp::KdTreeSearch to_moved(moved_cloud);
-    row.hausdorff =
-        100.0 *
-        std::max(hausdorff_one_way(moved, to_full), hausdorff_one_way(full.points, to_moved)) / D;
+    std::vector<double> both;
+    const double h_forward = hausdorff_one_way(moved, to_full, &both);
+    row.from_target = 100.0 * hausdorff_one_way(full.points, to_moved, &both) / D;
+    row.hausdorff = std::max(100.0 * h_forward / D, row.from_target);
+    std::nth_element(both.begin(), both.begin() + long(0.95 * double(both.size())), both.end());
+    row.hausdorff95 = 100.0 * both[size_t(0.95 * double(both.size()))] / D;
+    {
+        // The resampling's floor: the source's points at their true places.
+        std::vector<Eigen::Vector3f> truth;
+        for (size_t i = 0; i < s.index.size(); ++i)
+            truth.push_back(gt_v[size_t(s.index[i])].cast<float>());
+        icp::PointCloud truth_cloud;
+        truth_cloud.points = truth;
+        const icp::KdTreeSearch to_truth(truth_cloud);
+        row.floor =
+            100.0 *
+            std::max(hausdorff_one_way(truth, to_full), hausdorff_one_way(full.points, to_truth)) /
+            D;
+    }
     row.parts = int(r.transforms.size());
     if (std::getenv("VSCAN_BENCH_PARTS")) {  // per part: size and share within 5 %
         std::vector<int> n(r.transforms.size(), 0), ok(r.transforms.size(), 0);
@@ -259,6 +284,16 @@ int run(const BenchArgs& a) {
                 kept.push_back(pairs[size_t(k) * pairs.size() / size_t(a.max_pairs)]);
             pairs = kept;
         }
+        if (!a.only.empty()) {
+            std::vector<std::pair<size_t, size_t>> kept;
+            for (const auto& [i, j] : pairs) {
+                const std::string n =
+                    frames[i].filename().string() + ":" + frames[j].filename().string();
+                if (std::find(a.only.begin(), a.only.end(), n) != a.only.end())
+                    kept.push_back({i, j});
+            }
+            pairs = kept;
+        }
         for (const auto& kind : a.perturbations)
             for (const auto& [i, j] : pairs) {
                 Row r;
@@ -271,9 +306,11 @@ int run(const BenchArgs& a) {
                 }
                 std::printf(
                     "%-13s %-14s %-14s %-7s within5 %6.2f%% (oracle %6.2f%%)  median %5.2f%%  "
-                    "hausdorff %5.2f%%  parts %2d  %5.2f s\n",
+                    "hausdorff %5.2f%% (95th %4.2f%%, target->result %5.2f%%, floor %4.2f%%)  "
+                    "parts %2d  %5.2f s\n",
                     set.c_str(), r.source.c_str(), r.target.c_str(), kind.c_str(), r.within5,
-                    r.oracle, r.median, r.hausdorff, r.parts, r.seconds);
+                    r.oracle, r.median, r.hausdorff, r.hausdorff95, r.from_target, r.floor, r.parts,
+                    r.seconds);
                 std::fflush(stdout);
                 rows.push_back(r);
             }
@@ -319,6 +356,9 @@ int run(const BenchArgs& a) {
                          {"within5_percent", r.within5},
                          {"median_percent", r.median},
                          {"hausdorff_percent", r.hausdorff},
+                         {"hausdorff95_percent", r.hausdorff95},
+                         {"hausdorff_target_to_result_percent", r.from_target},
+                         {"hausdorff_floor_percent", r.floor},
                          {"parts", r.parts},
                          {"seconds", r.seconds}});
         write_file_atomically(a.json, j.dump(2) + "\n");
@@ -349,6 +389,9 @@ Command add_articulate_bench_command(CLI::App& app) {
     c->add_option("--pairs", a->pairs, "all, or stepN (each frame with the N-th next)")
         ->capture_default_str();
     c->add_option("--max-pairs", a->max_pairs, "At most this many pairs per set, spread (0: all)");
+    c->add_option("--only", a->only,
+                  "Only these pairs, SOURCE:TARGET by file name (e.g. 0010.obj:0019.obj)")
+        ->delimiter(',');
     c->add_option("--json", a->json, "Write the per-pair rows as JSON");
     c->add_option("--markdown", a->markdown, "Write the summary table (Markdown)");
     c->add_option("--refine", a->refine, "rigid, nonrigid or none, as in vscan articulate")

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <numeric>
 #include <stdexcept>
@@ -398,6 +400,269 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
             if (!active[size_t(labels[size_t(i)])]) labels[size_t(i)] = best_label(i);
         expand_again();
     }
+    // Limb moves. An expansion move changes one label at a time, so a limb laid on its
+    // symmetric twin (a thigh and its lower leg, torn off the body at the hip, its own joints
+    // intact) is a local minimum: moving the thigh alone tears the knee. A torn seam (mean
+    // edge stretch above `tear_spacings` sample spacings) cuts the source's part graph; the
+    // parts on one side of it (the limb, joined by intact seams) are moved together by one
+    // correction C (every part X of the limb gets C M_X, new labels), C fitted by ICP of the
+    // limb's moved samples from each used label's relative motion M_l M_B^-1 (B the limb's
+    // part at the seam). The best C by the limb's data and seam cost is tried: the new labels
+    // are added, the limb relabelled, the labelling expanded again, and the move is kept only
+    // if the labelling's energy falls.
+    // The target's labels given the source's (fixed): sweeps of iterated conditional modes
+    // over the target nodes, each taking the active label of least data, smoothness and
+    // consistency cost given its neighbours and the source samples that land on it.
+    std::vector<std::vector<std::pair<int, size_t>>> target_adjacent(nt);  // (node, edge)
+    for (size_t e = source_edges; e < P.edges.size(); ++e) {
+        target_adjacent[size_t(P.edges[e].a) - ns].push_back({P.edges[e].b, e});
+        target_adjacent[size_t(P.edges[e].b) - ns].push_back({P.edges[e].a, e});
+    }
+    const auto relabel_target = [&](std::vector<int>& lab) {
+        std::vector<std::vector<int>> landing(nt);  // source labels landing on each target node
+        for (size_t i = 0; i < ns; ++i) {
+            const int j = P.partner[i * size_t(L) + size_t(lab[i])];
+            if (j >= 0) landing[size_t(j) - ns].push_back(lab[i]);
+        }
+        for (int sweep = 0; sweep < 3; ++sweep)
+            for (size_t j = 0; j < nt; ++j) {
+                const size_t node = ns + j;
+                double best_c = std::numeric_limits<double>::infinity();
+                int best_l = lab[node];
+                for (int l = 0; l < L; ++l) {
+                    if (!P.active.empty() && !P.active[size_t(l)] && l != lab[node]) continue;
+                    double c = P.data[node * size_t(L) + size_t(l)];
+                    const int q = P.partner[node * size_t(L) + size_t(l)];
+                    if (q >= 0 && lab[size_t(q)] != l) c += P.consistency;
+                    for (int k : landing[j]) c += P.consistency * (k != l);
+                    for (const auto& [o, e] : target_adjacent[j])
+                        c += int(node) == P.edges[e].a ? P.pairwise(int(e), l, lab[size_t(o)])
+                                                       : P.pairwise(int(e), lab[size_t(o)], l);
+                    if (c < best_c) best_c = c, best_l = l;
+                }
+                lab[node] = best_l;
+            }
+    };
+    std::vector<std::pair<int, int>> tried;  // (anchor, limb root) pairs of labels
+    std::vector<int> best_labels = labels;
+    std::vector<char> best_active = P.active;
+    double best_energy = energy(P, labels).total();
+    const auto refill = [&]() {  // the costs of every label, after labels were added
+        L = int(label_motion.size());
+        P.labels = L;
+        P.data.assign(size_t(P.nodes) * size_t(L), 1.0);
+        P.partner.assign(size_t(P.nodes) * size_t(L), -1);
+        moved.assign(size_t(P.nodes) * size_t(L), Eigen::Vector3f::Zero());
+        fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
+        fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+    };
+    for (int round = 0, tries = 0; round < config.limb_rounds && tries < config.limb_tries;
+         ++round) {
+        // Seams between the source's labels: edges and summed stretch.
+        std::map<std::pair<int, int>, std::pair<int, double>> seams;
+        for (size_t e = 0; e < source_edges; ++e) {
+            const int a = P.edges[e].a, b = P.edges[e].b;
+            const int la = labels[size_t(a)], lb = labels[size_t(b)];
+            if (la == lb) continue;
+            const double st = std::abs(double((moved[size_t(a) * size_t(L) + size_t(la)] -
+                                               moved[size_t(b) * size_t(L) + size_t(lb)])
+                                                  .norm() -
+                                              edge_length[e]));
+            auto& x = seams[{std::min(la, lb), std::max(la, lb)}];
+            x.first += 1;
+            x.second += st;
+        }
+        const auto torn = [&](const std::pair<int, double>& x) {
+            return x.second / x.first > config.tear_spacings * spacing;
+        };
+        if (std::getenv("VSCAN_ART_DEBUG"))
+            for (const auto& [ab, x] : seams)
+                std::fprintf(stderr, "  label seam %d-%d: %d edges, mean %.2f spacings\n", ab.first,
+                             ab.second, x.first, x.second / x.first / spacing);
+        std::vector<std::pair<double, std::pair<int, int>>> candidates;  // (tear, seam)
+        for (const auto& [ab, x] : seams)
+            if (x.first >= 2 && torn(x)) candidates.push_back({-x.second, ab});
+        std::sort(candidates.begin(), candidates.end());
+        bool moved_limb = false;
+        for (const auto& cand : candidates) {
+            if (moved_limb || tries >= config.limb_tries) break;
+            for (int side = 0; side < 2 && !moved_limb && tries < config.limb_tries; ++side) {
+                const int A = side ? cand.second.second : cand.second.first;
+                const int B = side ? cand.second.first : cand.second.second;
+                if (std::find(tried.begin(), tried.end(), std::pair{A, B}) != tried.end()) continue;
+                // The limb: labels reached from B over intact seams, not through A; a tree
+                // (parent per label, in the order reached).
+                std::vector<int> parent(size_t(L), -2), order = {B};
+                parent[size_t(B)] = -1;
+                bool closed = false;
+                for (size_t q = 0; q < order.size(); ++q) {
+                    const int x = order[q];
+                    for (const auto& [ab, st] : seams) {
+                        if (torn(st) || (ab.first != x && ab.second != x)) continue;
+                        const int y = ab.first == x ? ab.second : ab.first;
+                        if (y == A) closed = true;
+                        if (y == A || parent[size_t(y)] != -2) continue;
+                        parent[size_t(y)] = x;
+                        order.push_back(y);
+                    }
+                }
+                if (closed) continue;  // A and B are also joined by intact seams
+                std::vector<size_t> limb;
+                for (size_t i = 0; i < ns; ++i)
+                    if (parent[size_t(labels[i])] != -2) limb.push_back(i);
+                if (limb.size() < 6 || 2 * limb.size() > ns) continue;
+                const auto solve_dp = [&]() {
+                    // Each part X of the limb takes one label: the least source energy over the
+                    // tree, by dynamic programming from the leaves. Unary: X's samples' data costs
+                    // and the seam cost to the parts outside the limb (their labels fixed);
+                    // pairwise: the seam cost between X and its parent in the tree.
+                    // Every label is a candidate (the small ones dropped above too: a limb's right
+                    // motion may have lost to its twin's everywhere).
+                    std::vector<int> cand_labels(static_cast<size_t>(L));
+                    std::iota(cand_labels.begin(), cand_labels.end(), 0);
+                    const size_t K = cand_labels.size();
+                    const auto slot = [&](int label) {  // index of a part in `order`
+                        return size_t(std::find(order.begin(), order.end(), label) - order.begin());
+                    };
+                    std::vector<std::vector<double>> unary(order.size(), std::vector<double>(K, 0));
+                    std::vector<std::vector<size_t>> tree_edges(order.size());  // to the parent
+                    for (size_t i : limb) {
+                        const size_t x = slot(labels[i]);
+                        for (size_t k = 0; k < K; ++k)
+                            unary[x][k] += P.data[i * size_t(L) + size_t(cand_labels[k])];
+                    }
+                    for (size_t e = 0; e < source_edges; ++e) {
+                        const int a = P.edges[e].a, b = P.edges[e].b;
+                        const int la = labels[size_t(a)], lb = labels[size_t(b)];
+                        const bool ia = parent[size_t(la)] != -2, ib = parent[size_t(lb)] != -2;
+                        if (!ia && !ib) continue;
+                        if (ia && ib) {
+                            if (la == lb) continue;
+                            if (parent[size_t(la)] == lb) tree_edges[slot(la)].push_back(e);
+                            if (parent[size_t(lb)] == la) tree_edges[slot(lb)].push_back(e);
+                            continue;  // seams off the tree: left to the expansion
+                        }
+                        const size_t x = slot(ia ? la : lb);
+                        for (size_t k = 0; k < K; ++k)
+                            unary[x][k] += ia ? P.pairwise(int(e), cand_labels[k], lb)
+                                              : P.pairwise(int(e), la, cand_labels[k]);
+                    }
+                    // cost[x][k]: the subtree of x with x labelled cand_labels[k]; choice of each
+                    // child given its parent's label.
+                    std::vector<std::vector<double>> sub = unary;
+                    std::vector<std::vector<size_t>> choice(order.size(),
+                                                            std::vector<size_t>(K, 0));
+                    for (size_t q = order.size(); q-- > 1;) {
+                        const size_t up = slot(parent[size_t(order[q])]);
+                        const int xl = order[q];
+                        for (size_t kp = 0; kp < K; ++kp) {
+                            double best_c = std::numeric_limits<double>::infinity();
+                            size_t best_k = 0;
+                            for (size_t k = 0; k < K; ++k) {
+                                double c = sub[q][k];
+                                for (size_t e : tree_edges[q]) {
+                                    const bool a_child = labels[size_t(P.edges[e].a)] == xl;
+                                    c += a_child
+                                             ? P.pairwise(int(e), cand_labels[k], cand_labels[kp])
+                                             : P.pairwise(int(e), cand_labels[kp], cand_labels[k]);
+                                }
+                                if (c < best_c) best_c = c, best_k = k;
+                            }
+                            sub[up][kp] += best_c;
+                            choice[q][kp] = best_k;
+                        }
+                    }
+                    size_t root_k = 0;
+                    for (size_t k = 1; k < K; ++k)
+                        if (sub[0][k] < sub[0][root_k]) root_k = k;
+                    std::vector<size_t> pick(order.size(), 0);
+                    pick[0] = root_k;
+                    for (size_t q = 1; q < order.size(); ++q)
+                        pick[q] = choice[q][pick[slot(parent[size_t(order[q])])]];
+                    std::vector<int> trial = labels;
+                    for (size_t i : limb) trial[i] = cand_labels[pick[slot(labels[i])]];
+                    return trial;
+                };
+                std::vector<int> trial = solve_dp();
+                if (config.limb_refit) {
+                    // The chosen motions refitted on each part's samples (new labels), and
+                    // the tree solved again with them.
+                    const int L0 = L;
+                    for (size_t q = 0; q < order.size(); ++q) {
+                        std::vector<Eigen::Vector3f> pp, pn;
+                        int chosen = -1;
+                        for (size_t i : limb)
+                            if (labels[i] == order[q]) {
+                                pp.push_back(S.point(int(i)).cast<float>());
+                                pn.push_back(S.normal(int(i)).cast<float>());
+                                chosen = trial[i];
+                            }
+                        if (pp.size() < 6 || chosen < 0) continue;
+                        label_motion.push_back(fit_rigid(pp, pn, label_motion[size_t(chosen)]));
+                        label_inverse.push_back(label_motion.back().inverse());
+                    }
+                    if (int(label_motion.size()) > L0) {
+                        refill();
+                        if (!P.active.empty()) P.active.resize(size_t(L), 0);
+                        trial = solve_dp();
+                    }
+                }
+                // The limb's source energy as it is, on the same terms.
+                const auto limb_energy = [&](const std::vector<int>& lab) {
+                    double c = 0;
+                    for (size_t i : limb) c += P.data[i * size_t(L) + size_t(lab[i])];
+                    for (size_t e = 0; e < source_edges; ++e) {
+                        const int a = P.edges[e].a, b = P.edges[e].b;
+                        if (parent[size_t(labels[size_t(a)])] == -2 &&
+                            parent[size_t(labels[size_t(b)])] == -2)
+                            continue;
+                        c += P.pairwise(int(e), lab[size_t(a)], lab[size_t(b)]);
+                    }
+                    return c;
+                };
+                const double now = limb_energy(labels), then = limb_energy(trial);
+                if (!(then < now - config.limb_gain)) continue;
+                // Try it: the limb relabelled, the labelling expanded again; kept only if the
+                // whole labelling's energy falls.
+                ++tries;
+                tried.push_back({A, B});
+                const std::vector<int> before = labels;
+                const double e_before = energy(P, before).total();
+                labels = trial;
+                // The target samples the limb now lands on take its labels (consistency).
+                for (size_t i : limb) {
+                    const int j = P.partner[i * size_t(L) + size_t(labels[i])];
+                    if (j >= 0) labels[size_t(j)] = labels[i];
+                }
+                if (!P.active.empty())
+                    for (size_t i : limb) P.active[size_t(labels[i])] = 1;
+                relabel_target(labels);
+                const double e_trial = energy(P, labels).total();
+                expand_again();
+                const double e_after = energy(P, labels).total();
+                if (std::getenv("VSCAN_ART_DEBUG"))
+                    std::fprintf(stderr,
+                                 "limb %d|%d (%zu parts, %zu samples): source %.1f -> %.1f, "
+                                 "energy %.1f -> %.1f -> %.1f\n",
+                                 A, B, order.size(), limb.size(), now, then, e_before, e_trial,
+                                 e_after);
+                // Kept even when the energy rose: a leg put right can first tear its
+                // neighbour's seam, put right by the next move; the best labelling seen is
+                // what is kept in the end.
+                moved_limb = true;
+                (void)e_before;
+                if (e_after < best_energy) {
+                    best_energy = e_after;
+                    best_labels = labels;
+                    best_active = P.active;
+                    R.limb_moves = size_t(tries);
+                }
+            }
+        }
+        if (!moved_limb) break;
+    }
+    labels = best_labels;
+    P.active = best_active;
     R.final_energy = energy(P, labels);
     R.expansion.final = R.final_energy;
     // Parts: the labels the source uses, largest first.
@@ -429,6 +694,32 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         if (js.second == 0) js.first.setZero();
         js.first += 0.5 * (node_point[size_t(P.edges[e].a)] + node_point[size_t(P.edges[e].b)]);
         js.second += 1;
+    }
+    if (std::getenv("VSCAN_ART_DEBUG")) {
+        std::map<std::pair<int, int>, std::pair<double, int>> tear;
+        for (size_t e = 0; e < source_edges; ++e) {
+            const int a = sample_part[size_t(P.edges[e].a)], b = sample_part[size_t(P.edges[e].b)];
+            if (a == b) continue;
+            const int la = labels[size_t(P.edges[e].a)], lb = labels[size_t(P.edges[e].b)];
+            const double st =
+                std::abs(double((moved[size_t(P.edges[e].a) * size_t(L) + size_t(la)] -
+                                 moved[size_t(P.edges[e].b) * size_t(L) + size_t(lb)])
+                                    .norm() -
+                                edge_length[e]));
+            auto& x = tear[{std::min(a, b), std::max(a, b)}];
+            x.first += st / spacing;
+            x.second += 1;
+        }
+        for (size_t k = 0; k < used.size(); ++k) {
+            double dc = 0;
+            for (size_t i = 0; i < ns; ++i)
+                if (sample_part[i] == int(k)) dc += P.data[i * size_t(L) + size_t(used[k])];
+            std::fprintf(stderr, "part %zu (label %d): %d samples, data %.3f\n", k, used[k],
+                         count[size_t(used[k])], dc / count[size_t(used[k])]);
+        }
+        for (const auto& [ab, x] : tear)
+            std::fprintf(stderr, "  seam %d-%d: %d edges, mean stretch %.2f spacings\n", ab.first,
+                         ab.second, x.second, x.first / x.second);
     }
     for (const auto& [ab, js] : seam) {
         if (js.second < 2) continue;

@@ -66,6 +66,13 @@ struct ArticulateConfig {
     double min_part = 0.01;    ///< labels on fewer source samples (share) are dropped
     int max_cycles = 6;        ///< alpha-expansion cycles
     int refits = 2;            ///< rounds of re-estimating the labels' motions and re-expanding
+    /// Limb moves after the labelling: a seam whose edges stretch by more than this many sample
+    /// spacings on average is torn, and the parts beyond it are tried moved together.
+    double tear_spacings = 2.0;
+    int limb_rounds = 8;       ///< rounds of limb moves (each keeps at most one)
+    int limb_tries = 12;       ///< limb moves tried at most (each an expansion)
+    bool limb_refit = true;    ///< refit a limb's chosen motions and choose again
+    double limb_gain = 0.0;    ///< a move is tried when it lowers the limb's cost by more
     bool refine = true;        ///< per-part ICP after the labelling
     int refine_points = 4000;  ///< source points in the refinement (farthest-point sampled)
     double joint_weight = 1.0;
@@ -86,6 +93,7 @@ struct ArticulateResult {
     size_t source_samples = 0, target_samples = 0;
     size_t motions = 0, modes = 0, labels_used = 0;  ///< sampled, found, kept by the labelling
     size_t proposals = 0;                            ///< labels added by patch proposals
+    size_t limb_moves = 0;                           ///< limb moves up to the best labelling
     EnergyTerms initial_energy, final_energy;        ///< of the labelling
     ExpansionReport expansion;
     icp::SolverReport refinement;  ///< empty when not refined
