@@ -92,7 +92,7 @@ TEST(FaceModel, JacobianMatchesFiniteDifferences) {
     }
     FaceModel model(rig, vertices);
     ASSERT_EQ(model.size(), vertices.size());
-    ASSERT_EQ(model.dim(), 6 + K + I);
+    ASSERT_EQ(model.dim(), 6 + K + I + 1);  // the scale after the identity, in its block
     ASSERT_EQ(model.layout().blocks(), 3);
     std::mt19937 rng(5);
     for (int trial = 0; trial < 3; ++trial) {
@@ -100,6 +100,7 @@ TEST(FaceModel, JacobianMatchesFiniteDifferences) {
         s.pose = random_pose(rng);
         s.weights = uniform(K, 0.1, 0.9, rng);
         s.identity = uniform(I, 0.1, 0.9, rng);
+        s.scale = 0.9 + 0.1 * trial;  // the scale multiplies the weights' columns
         model.set(s);
         const std::vector<double> saved = model.state();
         std::vector<int> nonzero(size_t(model.dim()), 0);
@@ -133,13 +134,16 @@ TEST(FaceModel, JacobianMatchesFiniteDifferences) {
         // The point is where the posed shape puts it.
         const auto shape = rig.shape(s.weights, s.identity);
         for (size_t i = 0; i < model.size(); ++i)
-            EXPECT_LT((model.point(i) - s.pose * shape[size_t(vertices[i])].cast<double>()).norm(),
-                      1e-6);
+            EXPECT_LT(
+                (model.point(i) - s.pose * (s.scale * shape[size_t(vertices[i])].cast<double>()))
+                    .norm(),
+                1e-6);
         // get() returns what set() was given.
         const FaceState back = model.get();
         EXPECT_LT((back.pose.matrix() - s.pose.matrix()).norm(), 1e-12);
         EXPECT_LT((back.weights - s.weights).norm(), 1e-15);
         EXPECT_LT((back.identity - s.identity).norm(), 1e-15);
+        EXPECT_EQ(back.scale, s.scale);
     }
 }
 
@@ -258,7 +262,7 @@ TEST(FaceModel, SolverKeepsWeightsWithinBounds) {
     icp::DampingTerm damping(1e-9);
     icp::SolverConfig sc;
     sc.max_iterations = 50;
-    model.set_frozen(false, false);
+    model.set_frozen(false, false, true);
     const auto report = icp::minimise(model, {&hold, &landmarks, &damping}, sc);
     EXPECT_GT(report.iterations, 0);
     EXPECT_LT(report.cost, report.initial_cost);
@@ -476,7 +480,7 @@ TEST(BlendshapeFolder, ReadsATinyFolder) {
     EXPECT_NO_THROW(rig.validate());
     // The rig works as a model.
     FaceModel model(rig, {0, 1, 2, 3});
-    EXPECT_EQ(model.dim(), 6 + 2 + 1);
+    EXPECT_EQ(model.dim(), 6 + 2 + 1 + 1);
 
     // A scale of 1 keeps the units.
     const BlendshapeRig cm = read_blendshape_folder(dir.path.string(), 1.0);

@@ -250,11 +250,14 @@ TEST(FaceTracker, IdentityCalibration) {
 TEST(FaceTracker, CalibrationHoldsTheMeanOfTheFittedFrames) {
     // The identity is fitted on the calibrating frames after the first (the first frame locks
     // the pose with the identity held); switching calibration off holds the mean of the fitted
-    // identities, not one pulled towards the first frame's unfitted start.
+    // identities, not one pulled towards the first frame's unfitted start. Here over all the
+    // fitted frames (calibration_skip 0; the default leaves out the first half of them).
     const BlendshapeRig rig = default_face();
     const FaceSynthConfig c = calibration_sequence(rig);
     const auto truth = synth_face_motion(rig, c);
-    FaceTracker tracker(rig);
+    FaceTrackerConfig config;
+    config.calibration_skip = 0;
+    FaceTracker tracker(rig, config);
     tracker.set_calibrating(true);
     Eigen::VectorXd sum = Eigen::VectorXd::Zero(rig.identities());
     int fitted = 0;
@@ -287,6 +290,48 @@ TEST(FaceTracker, CalibrationHoldsTheMeanOfTheFittedFrames) {
         << "held " << r.state.identity.transpose() << ", mean of the fitted frames "
         << mean.transpose();
     EXPECT_LT((r.state.identity - c.identity).lpNorm<Eigen::Infinity>(), 0.05);
+}
+
+TEST(FaceTracker, CalibrationRecoversThePersonsScale) {
+    // A person 8 % larger (and another 8 % smaller) than the model, of neutral identity, with
+    // Kinect noise and 2D landmarks: calibration on 10 frames recovers the scale within 1 %
+    // (measured 0.54 % and 0.10 %), and then holds it.
+    const BlendshapeRig rig = default_face();
+    for (double scale : {1.08, 0.92}) {
+        FaceSynthConfig c;
+        c.frames = 12;
+        c.seed = 1;
+        c.scale = scale;
+        const auto truth = synth_face_motion(rig, c);
+        FaceTracker tracker(rig);
+        tracker.set_calibrating(true);
+        for (int n = 0; n < c.frames; ++n) {
+            if (n == 10) tracker.set_calibrating(false);
+            // With synth-face's 2D landmarks (1.5 px noise), as vscan face tracks by default.
+            const FaceSynthFrame f = render_face(rig, truth[size_t(n)], c.K, c.noise,
+                                                 datasets::frame_seed(c.seed, n), &c.landmark);
+            const FaceFrameResult r = tracker.track(f.depth, c.K, std::nullopt, &f.landmarks);
+            ASSERT_TRUE(r.face_found) << "frame " << n;
+            if (n == 0) {
+                EXPECT_EQ(r.state.scale, 1.0) << "the first frame holds the scale";
+            }
+            if (n >= 10) {
+                EXPECT_EQ(r.state.scale, tracker.scale()) << "held, frame " << n;
+            }
+        }
+        std::printf("scale %.3f: calibrated %.4f\n", scale, tracker.scale());
+        EXPECT_NEAR(tracker.scale(), scale, 0.01 * scale);
+    }
+    // Without calibrate_scale the scale stays 1.
+    FaceSynthConfig c;
+    c.frames = 3;
+    c.scale = 1.08;
+    FaceTrackerConfig config;
+    config.calibrate_scale = false;
+    FaceTracker tracker(rig, config);
+    tracker.set_calibrating(true);
+    for (const auto& s : synth_face_motion(rig, c))
+        EXPECT_EQ(tracker.track(render_face(rig, s, c.K, c.noise, 1).depth, c.K).state.scale, 1.0);
 }
 
 // ---------------------------------------------------------------------------------------------

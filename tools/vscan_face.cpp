@@ -34,11 +34,12 @@ BlendshapeRig load_rig(const std::string& model, double scale) {
 
 /// The neutral with the expressions as morph targets, animated by the tracked weights and pose.
 void write_face_glb(const std::string& path, const BlendshapeRig& rig,
-                    const Eigen::VectorXd& identity, const std::vector<double>& times,
+                    const Eigen::VectorXd& identity, double scale, const std::vector<double>& times,
                     const std::vector<FaceState>& states) {
     MorphMesh m;
     FaceState rest;
     rest.identity = identity;
+    rest.scale = scale;
     const TriMesh neutral = face_mesh(rig, rest);
     for (auto v : neutral.vertices()) {
         const auto& p = neutral.point(v);
@@ -50,6 +51,8 @@ void write_face_glb(const std::string& path, const BlendshapeRig& rig,
         m.triangles.push_back({uint32_t(t[0]), uint32_t(t[1]), uint32_t(t[2])});
     m.target_names = rig.names;
     m.targets = rig.deltas;
+    for (auto& target : m.targets)
+        for (auto& d : target) d *= float(scale);
     MorphAnimation a;
     for (size_t i = 0; i < states.size(); ++i) {
         if (!a.times.empty() &&
@@ -67,7 +70,8 @@ void write_face_glb(const std::string& path, const BlendshapeRig& rig,
 
 struct FaceArgs {
     std::string sequence, output, model, intrinsics, roi, landmarks;
-    double model_scale = 1.0, depth_scale = 5000.0, landmark_weight = 1.0;
+    double model_scale = 1.0, depth_scale = 5000.0, landmark_weight = 1.0,
+           photometric = FaceTrackerConfig().photometric_weight;
     int calibrate = 0, threads = 0, max_frames = -1;
     bool meshes = false, quiet = false;
 };
@@ -127,6 +131,7 @@ int run_face(const FaceArgs& a) {
 
     FaceTrackerConfig config;
     config.landmark_weight = a.landmark_weight;
+    config.photometric_weight = a.photometric;
     FaceTracker tracker(rig, config);
     if (a.calibrate > 0) tracker.set_calibrating(true);
     CoefficientTrack out;
@@ -138,13 +143,26 @@ int run_face(const FaceArgs& a) {
     double ms = 0, rmse = 0, w2 = 0;
     size_t wn = 0;
     Eigen::VectorXd identity = Eigen::VectorXd::Zero(rig.identities());
+    double scale = 1.0;
+    size_t colour_frames = 0;
     for (size_t i = 0; i < seq.size(); ++i) {
         if (a.calibrate > 0 && int(i) == a.calibrate) tracker.set_calibrating(false);
         const double stamp = seq.entries()[i].depth_timestamp;
         nlohmann::json f = {{"timestamp", stamp}, {"file", seq.entries()[i].depth_path}};
         try {
+            // Colour for the colour term, when it is on and the sequence has it (registered).
+            Frame frame;
+            if (a.photometric > 0)
+                frame = seq.load(i);
+            else
+                frame.depth = seq.load_depth(i);
+            const bool colour = a.photometric > 0 && !frame.color.empty() &&
+                                frame.color.width == frame.depth.width &&
+                                frame.color.height == frame.depth.height;
             const FaceFrameResult r =
-                tracker.track(seq.load_depth(i), K, roi, landmarks[i] ? &*landmarks[i] : nullptr);
+                tracker.track(frame.depth, K, roi, landmarks[i] ? &*landmarks[i] : nullptr,
+                              colour ? &frame.color : nullptr);
+            if (r.photometric > 0) ++colour_frames;
             ms += r.ms;
             f["ms"] = r.ms;
             if (!r.face_found) {
@@ -159,9 +177,14 @@ int run_face(const FaceArgs& a) {
                     f["landmarks"] = r.landmarks;
                     f["landmark_rmse_px"] = r.landmark_rmse_px;
                 }
+                if (r.photometric > 0) {
+                    f["photometric_points"] = r.photometric;
+                    f["photometric_rmse"] = r.photometric_rmse;
+                }
                 out.timestamps.push_back(stamp);
                 out.states.push_back(r.state);
                 identity = r.state.identity;
+                scale = r.state.scale;
                 rmse += r.rmse_mm;
                 ++tracked;
                 if (a.meshes)
@@ -199,10 +222,11 @@ int run_face(const FaceArgs& a) {
     if (tracker.calibrating()) {  // --calibrate covered the whole sequence: hold the mean now
         tracker.set_calibrating(false);
         identity = tracker.identity();
+        scale = tracker.scale();
     }
     write_coefficients_csv(a.output + "/coefficients.csv", out);
     if (!out.states.empty())
-        write_face_glb(a.output + "/face.glb", rig, identity, out.timestamps, out.states);
+        write_face_glb(a.output + "/face.glb", rig, identity, scale, out.timestamps, out.states);
     nlohmann::json report = {{"sequence", a.sequence}, {"model", rig.source}, {"frames", frames}};
     nlohmann::json totals = {
         {"frames", seq.size()},
@@ -211,6 +235,8 @@ int run_face(const FaceArgs& a) {
         {"skipped", skipped},
         {"reinitialisations", tracker.reinitialisations()},
         {"landmark_frames", landmark_frames},
+        {"photometric_frames", colour_frames},
+        {"scale", scale},
         {"mean_rmse_mm", tracked ? rmse / tracked : 0.0},
         {"tracking_fps", ms > 0 ? 1e3 * double(seq.size()) / ms : 0.0},
         {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()}};
@@ -225,6 +251,8 @@ int run_face(const FaceArgs& a) {
     if (landmark_frames)
         std::printf("  2D landmarks on %zu frames, from %s\n", landmark_frames,
                     landmark_dir.c_str());
+    if (colour_frames) std::printf("  colour term on %zu frames\n", colour_frames);
+    if (a.calibrate > 0) std::printf("  calibrated scale %.4f\n", scale);
     if (wn)
         std::printf("  weight RMSE vs groundtruth_coefficients.csv: %.3f\n",
                     std::sqrt(w2 / double(wn)));
@@ -238,7 +266,8 @@ struct SynthFaceArgs {
     double model_scale = 1.0;
     int frames = 90;
     uint32_t seed = 1;
-    double landmark_noise = 1.5;
+    double landmark_noise = 1.5, subject_scale = 1.0;
+    FaceAppearance appearance;
     bool meshes = false, no_noise = false, no_landmarks = false;
 };
 
@@ -274,6 +303,10 @@ Command add_face_command(CLI::App& app) {
                   "Weight of the 2D landmark term, relative (0: depth alone)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
+    c->add_option("--photometric", a->photometric,
+                  "Weight of the colour term, relative (0: off; needs registered colour)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_flag("--meshes", a->meshes, "Write model/<frame>.ply, the fitted face per frame");
     c->add_option("--max-frames", a->max_frames, "At most this many frames (-1: all)");
     add_threads_option(c, a->threads);
@@ -302,6 +335,19 @@ Command add_synth_face_command(CLI::App& app) {
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     c->add_flag("--no-landmarks", a->no_landmarks, "Do not write landmarks/");
+    c->add_option("--subject-scale", a->subject_scale,
+                  "The person's scale (FaceState::scale: the mesh times this about the model's "
+                  "origin)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--texture-contrast", a->appearance.texture_contrast,
+                  "Contrast of the skin texture (0: uniform skin)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--color-noise", a->appearance.color_noise,
+                  "Gaussian noise of the colour, levels of 255 (with noise)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     return {c, [a] {
                 const BlendshapeRig rig = load_rig(a->model, a->model_scale);
                 FaceSynthConfig sc;
@@ -310,6 +356,8 @@ Command add_synth_face_command(CLI::App& app) {
                 sc.noise.enabled = !a->no_noise;
                 sc.landmarks = !a->no_landmarks;
                 sc.landmark.noise_px = a->landmark_noise;
+                sc.scale = a->subject_scale;
+                sc.appearance = a->appearance;
                 ProgressLine progress;
                 write_face_sequence(a->directory, rig, sc, a->meshes, [&](int done, int total) {
                     char line[96];

@@ -21,6 +21,7 @@ struct FaceBenchArgs {
     std::string model = "../shared/data/ict_facekit";
     double model_scale = 0.01;
     int frames = 90, sequences = 2, calibrate = 0;
+    double subject_scale = 1.0;
     bool noise = true, unknown_identity = false, landmarks = true;
     face::LandmarkSynthConfig landmark;
     face::FaceAppearance appearance;
@@ -49,9 +50,24 @@ Command add_face_bench_command(CLI::App& app) {
         ->check(CLI::PositiveNumber);
     c->add_flag("--unknown-identity", a->unknown_identity,
                 "Render people of random identity weights (the tracker starts from the mean face)");
-    c->add_option("--calibrate", a->calibrate, "Frames to fit the identity on first")
+    c->add_option("--subject-scale", a->subject_scale,
+                  "Render people of this scale (the tracker starts from 1)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--calibrate", a->calibrate, "Frames to fit the identity and scale on first")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
+    c->add_option("--calibrate-scale", a->tracker.calibrate_scale,
+                  "Calibration fits the person's scale too (0 or 1)")
+        ->capture_default_str();
+    c->add_option("--scale-sigma", a->tracker.scale_sigma,
+                  "Deviation of the scale's Gaussian prior about 1")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--calibration-skip", a->tracker.calibration_skip,
+                  "Share of the calibration frames left out of the mean (the first ones)")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
     c->add_flag("!--no-noise", a->noise, "Exact depth");
     c->add_option("--max-points", a->tracker.max_points)->capture_default_str();
     c->add_option("--rigid-iterations", a->tracker.rigid_iterations)->capture_default_str();
@@ -122,8 +138,8 @@ Command add_face_bench_command(CLI::App& app) {
                 rig.neutral.size(), a->sequences, a->frames,
                 a->noise ? "sensor noise" : "exact depth",
                 a->unknown_identity ? ", unknown identity" : "", landmark_text);
-            std::printf("%-5s %10s %12s %10s %10s %9s %7s %7s\n", "seq", "weight RMSE",
-                        "face vert mm", "pose mm", "pose deg", "RMSE mm", "reinit", "fps");
+            std::printf("%-5s %10s %12s %10s %10s %9s %7s %7s %7s\n", "seq", "weight RMSE",
+                        "face vert mm", "pose mm", "pose deg", "RMSE mm", "reinit", "fps", "scale");
             nlohmann::json out;
             out["sequences"] = nlohmann::json::array();
             double all_w = 0, all_v = 0, all_t = 0, all_r = 0, all_ms = 0;
@@ -137,6 +153,7 @@ Command add_face_bench_command(CLI::App& app) {
                 sc.frames = a->frames;
                 sc.seed = uint32_t(1 + s);
                 sc.noise.enabled = a->noise;
+                sc.scale = a->subject_scale;
                 if (a->unknown_identity && rig.identities() > 0) {
                     std::mt19937 rng(100 + s);
                     std::normal_distribution<double> g(0, 1);
@@ -169,8 +186,8 @@ Command add_face_bench_command(CLI::App& app) {
                     const auto gt = rig.shape(g.weights, g.identity);
                     double v = 0;
                     for (int i : face)
-                        v += (r.state.pose * est[size_t(i)].cast<double>() -
-                              g.pose * gt[size_t(i)].cast<double>())
+                        v += (r.state.pose * (r.state.scale * est[size_t(i)].cast<double>()) -
+                              g.pose * (g.scale * gt[size_t(i)].cast<double>()))
                                  .norm();
                     vsum += 1e3 * v / double(face.size());
                     tsum += 1e3 * (r.state.pose.translation() - g.pose.translation()).norm();
@@ -180,15 +197,17 @@ Command add_face_bench_command(CLI::App& app) {
                 }
                 const double n = a->frames;
                 const double wr = std::sqrt(w2 / double(std::max<size_t>(wn, 1)));
-                std::printf("%-5d %10.4f %12.3f %10.3f %10.3f %9.3f %7d %7.1f\n", s, wr, vsum / n,
-                            tsum / n, rsum / n, rm / n, tracker.reinitialisations(), 1e3 * n / ms);
+                std::printf("%-5d %10.4f %12.3f %10.3f %10.3f %9.3f %7d %7.1f %7.4f\n", s, wr,
+                            vsum / n, tsum / n, rsum / n, rm / n, tracker.reinitialisations(),
+                            1e3 * n / ms, tracker.scale());
                 out["sequences"].push_back({{"seed", sc.seed},
                                             {"weight_rmse", wr},
                                             {"face_vertex_error_mm", vsum / n},
                                             {"pose_error_mm", tsum / n},
                                             {"pose_error_deg", rsum / n},
                                             {"data_rmse_mm", rm / n},
-                                            {"fps", 1e3 * n / ms}});
+                                            {"fps", 1e3 * n / ms},
+                                            {"scale", tracker.scale()}});
                 all_w += wr * wr * n;
                 all_v += vsum;
                 all_t += tsum;

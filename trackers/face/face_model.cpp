@@ -399,7 +399,7 @@ TriMesh face_mesh(const BlendshapeRig& rig, const FaceState& s) {
     std::vector<TriMesh::VertexHandle> h;
     h.reserve(shape.size());
     for (const auto& p : shape) {
-        const Eigen::Vector3d q = s.pose * p.cast<double>();
+        const Eigen::Vector3d q = s.pose * (s.scale * p.cast<double>());
         h.push_back(mesh.add_vertex(TriMesh::Point(float(q.x()), float(q.y()), float(q.z()))));
         mesh.set_color(h.back(), TriMesh::Color(224, 186, 160));
     }
@@ -424,7 +424,7 @@ FaceModel::FaceModel(const BlendshapeRig& rig, std::vector<int> vertices)
     // (58 blocks of 1 cost 4x the time on the ICT model).
     std::vector<int> sizes = {6};
     if (rig.expressions() > 0) sizes.push_back(rig.expressions());
-    if (rig.identities() > 0) sizes.push_back(rig.identities());
+    sizes.push_back(rig.identities() + 1);  // the identity weights and the scale
     layout_ = icp::BlockLayout(sizes);
     x_ = Eigen::VectorXd::Zero(rig.expressions());
     y_ = Eigen::VectorXd::Zero(rig.identities());
@@ -456,7 +456,7 @@ void FaceModel::update() {
         for (int j = 0; j < y_.size(); ++j)
             if (y_[j] != 0) p += y_[j] * rig_->identity_deltas[size_t(j)][v].cast<double>();
         local_[i] = p;
-        current_[i] = R_ * p + t_;
+        current_[i] = R_ * (s_ * p) + t_;
     }
 }
 
@@ -464,13 +464,15 @@ void FaceModel::jacobian(size_t i, icp::PointJacobian& J) const {
     const int K = int(x_.size()), I = int(y_.size());
     J.blocks.resize(size_t(layout_.blocks()));
     for (int b = 0; b < layout_.blocks(); ++b) J.blocks[size_t(b)] = b;
-    J.J.resize(3, 6 + K + I);
+    J.J.resize(3, 6 + K + I + 1);
     J.J.block<3, 3>(0, 0) = -icp::skew(current_[i] - t_);
     J.J.block<3, 3>(0, 3).setIdentity();
     const size_t v = size_t(vertices_[i]);
-    for (int k = 0; k < K; ++k) J.J.col(6 + k) = R_ * rig_->deltas[size_t(k)][v].cast<double>();
+    const Eigen::Matrix3d sR = s_ * R_;
+    for (int k = 0; k < K; ++k) J.J.col(6 + k) = sR * rig_->deltas[size_t(k)][v].cast<double>();
     for (int j = 0; j < I; ++j)
-        J.J.col(6 + K + j) = R_ * rig_->identity_deltas[size_t(j)][v].cast<double>();
+        J.J.col(6 + K + j) = sR * rig_->identity_deltas[size_t(j)][v].cast<double>();
+    J.J.col(6 + K + I) = R_ * local_[i];
 }
 
 void FaceModel::retract(const Eigen::VectorXd& dx) {
@@ -478,6 +480,7 @@ void FaceModel::retract(const Eigen::VectorXd& dx) {
     t_ += dx.segment<3>(3);
     x_ += dx.segment(6, x_.size());
     y_ += dx.segment(6 + x_.size(), y_.size());
+    s_ += dx[6 + x_.size() + y_.size()];
     update();
 }
 
@@ -487,6 +490,7 @@ std::vector<double> FaceModel::state() const {
     for (int i = 0; i < 3; ++i) s.push_back(t_[i]);
     for (int k = 0; k < x_.size(); ++k) s.push_back(x_[k]);
     for (int j = 0; j < y_.size(); ++j) s.push_back(y_[j]);
+    s.push_back(s_);
     return s;
 }
 
@@ -495,6 +499,7 @@ void FaceModel::set_state(const std::vector<double>& s) {
     for (int i = 0; i < 3; ++i) t_[i] = s[size_t(9 + i)];
     for (int k = 0; k < x_.size(); ++k) x_[k] = s[size_t(12 + k)];
     for (int j = 0; j < y_.size(); ++j) y_[j] = s[size_t(12 + x_.size() + j)];
+    s_ = s[size_t(12 + x_.size() + y_.size())];
     update();
 }
 
@@ -502,6 +507,7 @@ Eigen::VectorXd FaceModel::value() const {
     Eigen::VectorXd v = Eigen::VectorXd::Zero(dim());
     v.segment(6, x_.size()) = x_;
     v.segment(6 + x_.size(), y_.size()) = y_;
+    v[scale_parameter()] = s_;
     return v;
 }
 
@@ -510,6 +516,7 @@ Eigen::VectorXd FaceModel::lower() const {
     v.segment(6, x_.size()) = freeze_expressions_ ? x_ : Eigen::VectorXd::Zero(x_.size());
     v.segment(6 + x_.size(), y_.size()) =
         freeze_identity_ ? y_ : Eigen::VectorXd::Constant(y_.size(), -3.0);
+    v[scale_parameter()] = freeze_scale_ ? s_ : 0.75;
     return v;
 }
 
@@ -518,6 +525,7 @@ Eigen::VectorXd FaceModel::upper() const {
     v.segment(6, x_.size()) = freeze_expressions_ ? x_ : Eigen::VectorXd::Ones(x_.size());
     v.segment(6 + x_.size(), y_.size()) =
         freeze_identity_ ? y_ : Eigen::VectorXd::Constant(y_.size(), 3.0);
+    v[scale_parameter()] = freeze_scale_ ? s_ : 1.0 / 0.75;
     return v;
 }
 
@@ -533,6 +541,7 @@ void FaceModel::set(const FaceState& s) {
     t_ = s.pose.translation();
     x_ = s.weights.size() == x_.size() ? s.weights : Eigen::VectorXd::Zero(x_.size());
     y_ = s.identity.size() == y_.size() ? s.identity : Eigen::VectorXd::Zero(y_.size());
+    s_ = s.scale;
     update();
 }
 
@@ -542,6 +551,7 @@ FaceState FaceModel::get() const {
     s.pose.translation() = t_;
     s.weights = x_;
     s.identity = y_;
+    s.scale = s_;
     return s;
 }
 

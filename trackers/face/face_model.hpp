@@ -68,6 +68,9 @@ struct FaceState {
     Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();  ///< model -> camera
     Eigen::VectorXd weights;                                 ///< one per expression
     Eigen::VectorXd identity;                                ///< one per identity shape
+    /// The person's scale: the mesh is scale x e(y, x) in model coordinates (about the model's
+    /// origin) before the pose. Calibrated with the identity (--calibrate), else 1.
+    double scale = 1.0;
 };
 
 /// The posed mesh (camera frame when `pose` is the head pose), with vertex normals.
@@ -75,7 +78,9 @@ struct FaceState {
 
 /// @brief The rig as a core model over a subset of its vertices (the model points): block 0 the
 /// pose (R <- exp(w) R, t added; columns w then t), then one block of the expression weights
-/// (each in [0, 1]) and one of the identity weights (each in [-3, 3]).
+/// (each in [0, 1]) and one of the identity weights (each in [-3, 3]) followed by the scale s
+/// (in [0.75, 1.33]; held with the identity). A point is R s e(y, x) + t: its Jacobian is
+/// [-[p - t]x | I | s R d_k | s R e_j | R e(y, x)].
 class FaceModel final : public icp::Model {
   public:
     FaceModel(const BlendshapeRig& rig, std::vector<int> vertices);
@@ -98,14 +103,21 @@ class FaceModel final : public icp::Model {
 
     void set(const FaceState& s);
     [[nodiscard]] FaceState get() const;
-    /// Holds expression and / or identity weights where they are (bounds pinned).
+    /// Holds expression and / or identity weights, and the scale, where they are (bounds
+    /// pinned); the scale follows the identity unless given.
     void set_frozen(bool expressions, bool identity) {
+        set_frozen(expressions, identity, identity);
+    }
+    void set_frozen(bool expressions, bool identity, bool scale) {
         freeze_expressions_ = expressions;
         freeze_identity_ = identity;
+        freeze_scale_ = scale;
     }
     [[nodiscard]] const std::vector<int>& vertices() const { return vertices_; }
     /// Parameter indices of the expression weights (for priors on them).
     [[nodiscard]] std::vector<int> expression_parameters() const;
+    /// The parameter index of the scale (after the identity weights).
+    [[nodiscard]] int scale_parameter() const { return 6 + int(x_.size() + y_.size()); }
 
   private:
     const BlendshapeRig* rig_;
@@ -114,8 +126,9 @@ class FaceModel final : public icp::Model {
     Eigen::Matrix3d R_ = Eigen::Matrix3d::Identity();
     Eigen::Vector3d t_ = Eigen::Vector3d::Zero();
     Eigen::VectorXd x_, y_;
-    bool freeze_expressions_ = false, freeze_identity_ = true;
-    std::vector<Eigen::Vector3d> local_, current_;  // per model point: model frame, camera frame
+    double s_ = 1.0;
+    bool freeze_expressions_ = false, freeze_identity_ = true, freeze_scale_ = true;
+    std::vector<Eigen::Vector3d> local_, current_;  // per model point: e(y, x) unscaled; camera
     std::vector<Eigen::Vector3d> normals_;          // per model point: neutral, model frame
     void update();
 };

@@ -76,8 +76,14 @@ FaceTracker::FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& conf
 void FaceTracker::set_calibrating(bool on) {
     if (calibrating_ && !on && !identity_samples_.empty()) {
         Eigen::VectorXd mean = Eigen::VectorXd::Zero(rig_->identities());
-        for (const auto& y : identity_samples_) mean += y;
-        previous_.identity = mean / double(identity_samples_.size());
+        double scale = 0;
+        const size_t first = std::min(identity_samples_.size() - 1,
+                                      size_t(std::clamp(config_.calibration_skip, 0.0, 1.0) *
+                                             double(identity_samples_.size())));
+        for (size_t k = first; k < identity_samples_.size(); ++k)
+            mean += identity_samples_[k].identity, scale += identity_samples_[k].scale;
+        previous_.identity = mean / double(identity_samples_.size() - first);
+        previous_.scale = scale / double(identity_samples_.size() - first);
         identity_samples_.clear();
     }
     calibrating_ = on;
@@ -159,7 +165,7 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     // tight kernel drops the very matches that would move it; measured on ICT, unknown
     // identity, calibrate 10, two sequences: 7.0 mm face error at 1x, 5.0 mm at 1.5x, 5.2 mm at
     // 2x, with one sequence at 2 mm and the other at 8 mm).
-    const bool free_identity = calibrating_ && temporal && rig_->identities() > 0;
+    const bool free_identity = calibrating_ && temporal;
     if (free_identity) dc.kernel.scale *= 1.5f;
     std::vector<size_t> data_points;
     if (data_points_ < model_.size())
@@ -187,7 +193,13 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     std::vector<icp::Term*> terms = {&data, &sparse, &damping};
     if (temporal) terms.push_back(&smooth);
     // The identity is free while calibrating, once a first frame has locked the pose.
-    if (free_identity) terms.push_back(&identity_prior);
+    if (free_identity && !id.empty()) terms.push_back(&identity_prior);
+    // The scale: a Gaussian about 1, a standard deviation (scale_sigma) costing as the
+    // identity's does.
+    icp::GaussianPrior scale_prior(
+        {model_.scale_parameter()}, Eigen::VectorXd::Ones(1), Eigen::MatrixXd::Identity(1, 1),
+        1e-8 / (config_.scale_sigma * config_.scale_sigma), "scale_prior");
+    if (free_identity && config_.calibrate_scale) terms.push_back(&scale_prior);
     if (!seen.empty()) terms.push_back(&marks);
     std::vector<PhotometricTerm::Observation> colour_points;
     for (const auto& [i, c] : photometric.points) colour_points.push_back({i, c});
@@ -195,7 +207,7 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     PhotometricTerm colour(view, photometric.grey ? *photometric.grey : no_image, colour_points,
                            photometric_variance_ratio / double(data_points_), photometric_kernel);
     if (photometric.grey && !colour_points.empty()) terms.push_back(&colour);
-    model_.set_frozen(false, !free_identity);
+    model_.set_frozen(false, !free_identity, !(free_identity && config_.calibrate_scale));
     sc.max_iterations = config_.full_iterations * iterations_scale;
     const icp::SolverReport rep = icp::minimise(model_, terms, sc);
     r.iterations += rep.iterations;
@@ -346,6 +358,7 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
             const size_t v = size_t(model_.vertices()[i]);
             if (shape[v].z() > tip.z()) tip = shape[v].cast<double>();
         }
+        tip *= previous_.scale;
         start.pose = Eigen::Isometry3d::Identity();
         start.pose.linear() = config_.facing_camera ? facing_camera() : Eigen::Matrix3d::Identity();
         start.pose.translation() = anchor - start.pose.linear() * tip;
@@ -388,7 +401,7 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
     }
     if (r.face_found) {
         // Only frames whose identity was fitted count (not the first, which holds it).
-        if (calibrating_ && r.identity_fitted) identity_samples_.push_back(r.state.identity);
+        if (calibrating_ && r.identity_fitted) identity_samples_.push_back(r.state);
         previous_ = r.state;
         have_previous_ = true;
         previous_grey_ = grey;

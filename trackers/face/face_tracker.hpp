@@ -12,8 +12,8 @@
 ///      landmark vertices (pixels, Huber kernel; the rigid landmarks in step 2 as well);
 ///   4. failure detection: a frame whose data RMSE is far above the recent ones starts again
 ///      from the rigid pose with neutral weights, and keeps the better fit.
-/// Identity weights (when the rig has identity shapes) are fitted on the first frames
-/// (calibration) and then held.
+/// Identity weights (when the rig has identity shapes) and the person's scale are fitted on the
+/// first frames (calibration) and then held.
 #include <optional>
 #include <vector>
 
@@ -36,7 +36,12 @@ struct FaceTrackerConfig {
     double temporal_weight = 1;        ///< relative (see face_tracker.cpp)
     double sparsity_weight = 1;
     double damping = 1;
-    double fail_ratio = 3.0;  ///< RMSE over this x the recent median re-initialises
+    double fail_ratio = 3.0;      ///< RMSE over this x the recent median re-initialises
+    bool calibrate_scale = true;  ///< calibration fits the person's scale too
+    double scale_sigma = 0.1;     ///< the scale's prior: a Gaussian about 1 of this deviation
+    /// Calibration holds the mean over the fitted frames after this share of them (the first
+    /// ones are still converging from the mean face).
+    double calibration_skip = 0.5;
     /// 2D landmarks (relative weight, see face_tracker.cpp; 0: not used), the Huber scale in
     /// pixels, and whether the rigid stage uses the rig's rigid landmarks too.
     double landmark_weight = 1;
@@ -84,14 +89,17 @@ class FaceTracker {
                           const std::optional<Eigen::Vector4i>& roi = std::nullopt,
                           const Landmarks2D* landmarks = nullptr,
                           const ColorImage* color = nullptr);
-    /// Calibration: while on, identity weights are free (fitted with the pose and expression)
-    /// and each frame's identity is collected; switching it off sets their mean and holds it.
+    /// Calibration: while on, identity weights and the scale are free (fitted with the pose and
+    /// expression) and each frame's are collected; switching it off sets their mean and holds
+    /// it.
     void set_calibrating(bool on);
     [[nodiscard]] const BlendshapeRig& rig() const { return *rig_; }
     [[nodiscard]] int reinitialisations() const { return reinitialisations_; }
     [[nodiscard]] bool calibrating() const { return calibrating_; }
     /// The identity weights held (after calibration) or being fitted.
     [[nodiscard]] const Eigen::VectorXd& identity() const { return previous_.identity; }
+    /// The person's scale held (after calibration) or being fitted; 1 before.
+    [[nodiscard]] double scale() const { return previous_.scale; }
 
   private:
     const BlendshapeRig* rig_;
@@ -102,7 +110,7 @@ class FaceTracker {
     std::vector<size_t> landmark_points_;  // per rig landmark, its model point
     bool have_previous_ = false, calibrating_ = false;
     FaceState previous_;
-    std::vector<Eigen::VectorXd> identity_samples_;
+    std::vector<FaceState> identity_samples_;  // the calibration frames' fits
     std::vector<double> recent_rmse_;
     int reinitialisations_ = 0;
     Image<float> previous_grey_;      // the last tracked frame's grey image (colour term)

@@ -94,7 +94,7 @@ Landmarks2D project_landmarks(const BlendshapeRig& rig, const FaceState& state, 
             p += state.weights[k] * rig.deltas[size_t(k)][size_t(v)].cast<double>();
         for (int j = 0; j < state.identity.size() && j < rig.identities(); ++j)
             p += state.identity[j] * rig.identity_deltas[size_t(j)][size_t(v)].cast<double>();
-        const Eigen::Vector3d c = state.pose * p;
+        const Eigen::Vector3d c = state.pose * (state.scale * p);
         // Noise is drawn for every landmark, seen or not, so that one frame's draws do not
         // depend on what another landmark's visibility was.
         const Eigen::Vector2d n(noise(rng), noise(rng));

@@ -51,6 +51,7 @@ std::vector<FaceState> synth_face_motion(const BlendshapeRig& rig, const FaceSyn
         s.identity = config.identity.size() == rig.identities()
                          ? config.identity
                          : Eigen::VectorXd::Zero(rig.identities());
+        s.scale = config.scale;
         out.push_back(s);
     }
     return out;

@@ -34,6 +34,7 @@ struct FaceSynthConfig {
     double distance = 0.65;  ///< metres from the camera to the head's origin
     datasets::NoiseConfig noise;
     Eigen::VectorXd identity;  ///< the rendered person's identity weights (empty: neutral)
+    double scale = 1.0;        ///< the rendered person's scale (FaceState::scale)
     bool landmarks = true;     ///< write landmarks/<stem>.txt (when the rig has landmarks)
     LandmarkSynthConfig landmark;
     FaceAppearance appearance;
