@@ -18,6 +18,7 @@
 #include "icp/correspondence.hpp"
 #include "io/file_util.hpp"
 #include "io/mesh_io.hpp"
+#include "raycast/mesh_raycast.hpp"
 #include "tools/articulate_options.hpp"
 #include "tools/commands.hpp"
 #include "trackers/articulate/articulate.hpp"
@@ -127,6 +128,9 @@ struct Row {
     double hausdorff95 = 0;  ///< the 95th percentile of both ways' distances
     double floor = 0;        ///< Hausdorff of the source points at their true places
     double from_target = 0;  ///< the target -> result way alone
+    /// Between surfaces: the source mesh moved by the result (each vertex with the part of its
+    /// nearest resampled point) and the target mesh, vertex to surface both ways; 0 when exact.
+    double surface = 0;
     int parts = 0;
 };
 
@@ -220,6 +224,34 @@ Row run_pair(const BenchArgs& a, const std::string& set, const fs::path& src, co
             100.0 *
             std::max(hausdorff_one_way(truth, to_full), hausdorff_one_way(full.points, to_truth)) /
             D;
+    }
+    {
+        // The source mesh moved: each vertex as its nearest resampled point moves (its part's
+        // motion; the displacement under --refine nonrigid).
+        TriMesh moved_mesh = ms;
+        std::vector<Eigen::Vector3d> sv, sn;
+        deform::mesh_vertices(ms, sv, sn);
+        const icp::KdTreeSearch to_source(s.cloud);
+        for (size_t v = 0; v < sv.size(); ++v) {
+            icp::Match m;
+            if (!to_source.find(sv[v].cast<float>(), std::numeric_limits<float>::infinity(), m))
+                continue;
+            const Eigen::Vector3d y =
+                a.refine == "nonrigid"
+                    ? sv[v] + (r.points[m.index] - s.cloud.points[m.index].cast<double>())
+                    : r.transforms[size_t(r.labels[m.index])] * sv[v];
+            moved_mesh.set_point(TriMesh::VertexHandle(int(v)), {y.x(), y.y(), y.z()});
+        }
+        const raycast::MeshScene target_scene(mt), result_scene(moved_mesh);
+        double worst = 0;
+        for (auto vh : moved_mesh.vertices()) {
+            const auto y = moved_mesh.point(vh);
+            worst = std::max(worst, double(target_scene.closest_point(
+                                        Eigen::Vector3f(float(y[0]), float(y[1]), float(y[2])))));
+        }
+        for (const auto& y : gt_v)
+            worst = std::max(worst, double(result_scene.closest_point(y.cast<float>())));
+        row.surface = 100.0 * worst / D;
     }
     row.parts = int(r.transforms.size());
     if (std::getenv("VSCAN_BENCH_PARTS")) {  // per part: size and share within 5 %
@@ -324,12 +356,16 @@ int run(const BenchArgs& a) {
     for (const auto& r : rows) groups[{r.set, r.perturbation}].push_back(&r);
     std::ostringstream md;
     md << "| set | perturbation | pairs | registered (>= 90 % within 5 %) | mean within 5 % | "
-          "median error | Hausdorff mean / max | parts | seconds mean / max |\n"
-          "|---|---|---|---|---|---|---|---|---|\n";
+          "median error | Hausdorff mean / max | its 95th pct. mean | resampling floor mean | "
+          "surfaces mean / max | parts | seconds mean / max |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const auto& [key, g] : groups) {
         int ok = 0;
         double w = 0, med = 0, h = 0, hmax = 0, s = 0, smax = 0, parts = 0;
+        double h95 = 0, fl = 0, su = 0, sumax = 0;
         for (const Row* r : g) {
+            h95 += r->hausdorff95, fl += r->floor, su += r->surface;
+            sumax = std::max(sumax, r->surface);
             ok += r->within5 >= 90.0;
             w += r->within5, med += r->median, h += r->hausdorff, s += r->seconds;
             parts += r->parts;
@@ -337,11 +373,12 @@ int run(const BenchArgs& a) {
         }
         const double n = double(g.size());
         char line[400];
-        std::snprintf(line, sizeof line,
-                      "| %s | %s | %zu | %d | %.1f %% | %.2f %% | %.2f / %.2f %% | %.1f | %.2f / "
-                      "%.2f |\n",
-                      key.first.c_str(), key.second.c_str(), g.size(), ok, w / n, med / n, h / n,
-                      hmax, parts / n, s / n, smax);
+        std::snprintf(
+            line, sizeof line,
+            "| %s | %s | %zu | %d | %.1f %% | %.2f %% | %.2f / %.2f %% | %.2f %% | %.2f %% "
+            "| %.2f / %.2f %% | %.1f | %.2f / %.2f |\n",
+            key.first.c_str(), key.second.c_str(), g.size(), ok, w / n, med / n, h / n, hmax,
+            h95 / n, fl / n, su / n, sumax, parts / n, s / n, smax);
         md << line;
     }
     std::printf("\n%s", md.str().c_str());
@@ -359,6 +396,7 @@ int run(const BenchArgs& a) {
                          {"hausdorff95_percent", r.hausdorff95},
                          {"hausdorff_target_to_result_percent", r.from_target},
                          {"hausdorff_floor_percent", r.floor},
+                         {"hausdorff_surfaces_percent", r.surface},
                          {"parts", r.parts},
                          {"seconds", r.seconds}});
         write_file_atomically(a.json, j.dump(2) + "\n");

@@ -404,12 +404,19 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     // symmetric twin (a thigh and its lower leg, torn off the body at the hip, its own joints
     // intact) is a local minimum: moving the thigh alone tears the knee. A torn seam (mean
     // edge stretch above `tear_spacings` sample spacings) cuts the source's part graph; the
-    // parts on one side of it (the limb, joined by intact seams) are moved together by one
-    // correction C (every part X of the limb gets C M_X, new labels), C fitted by ICP of the
-    // limb's moved samples from each used label's relative motion M_l M_B^-1 (B the limb's
-    // part at the seam). The best C by the limb's data and seam cost is tried: the new labels
-    // are added, the limb relabelled, the labelling expanded again, and the move is kept only
-    // if the labelling's energy falls.
+    // parts on its far side (the limb: a tree of parts joined by intact seams, rooted at the
+    // part B at the seam, A the anchor on the near side) are relabelled together:
+    //  - hinge candidates for B: A's motion after rotations about the seam's centre, the best
+    //    few fitted by ICP on B's samples, added as labels;
+    //  - every part of the limb takes one label, all labels candidates, by dynamic programming
+    //    over the tree (exact for the source's data and seam costs, the target held fixed);
+    //    the chosen motions are refitted on their parts' samples (new labels) and the tree
+    //    solved again;
+    //  - if that lowers the limb's source energy, the limb takes those labels, the target
+    //    samples it lands on take them too, the target is relabelled by ICM and the labelling
+    //    expanded again.
+    // A move is kept even when the whole energy rose (putting one leg right can tear a seam
+    // that the next move closes); the labelling of least energy seen is the result.
     // The target's labels given the source's (fixed): sweeps of iterated conditional modes
     // over the target nodes, each taking the active label of least data, smoothness and
     // consistency cost given its neighbours and the source samples that land on it.
@@ -475,10 +482,6 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         const auto torn = [&](const std::pair<int, double>& x) {
             return x.second / x.first > config.tear_spacings * spacing;
         };
-        if (std::getenv("VSCAN_ART_DEBUG"))
-            for (const auto& [ab, x] : seams)
-                std::fprintf(stderr, "  label seam %d-%d: %d edges, mean %.2f spacings\n", ab.first,
-                             ab.second, x.first, x.second / x.first / spacing);
         std::vector<std::pair<double, std::pair<int, int>>> candidates;  // (tear, seam)
         for (const auto& [ab, x] : seams)
             if (x.first >= 2 && torn(x)) candidates.push_back({-x.second, ab});
@@ -583,6 +586,74 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                     for (size_t i : limb) trial[i] = cand_labels[pick[slot(labels[i])]];
                     return trial;
                 };
+                if (config.hinge_starts > 0) {
+                    // Hinge candidates for B: A's motion after a rotation about the seam's
+                    // centre c (B stays attached to A), 13 axes x 10 angles scored on B's
+                    // samples; the best few fitted by ICP on them are new labels.
+                    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+                    int seam_n = 0;
+                    for (size_t e = 0; e < source_edges; ++e) {
+                        const int la = labels[size_t(P.edges[e].a)],
+                                  lb = labels[size_t(P.edges[e].b)];
+                        if ((la == A && lb == B) || (la == B && lb == A)) {
+                            c += 0.5 * (node_point[size_t(P.edges[e].a)] +
+                                        node_point[size_t(P.edges[e].b)]);
+                            ++seam_n;
+                        }
+                    }
+                    std::vector<Eigen::Vector3f> bp, bn;
+                    for (size_t i : limb)
+                        if (labels[i] == B) {
+                            bp.push_back(S.point(int(i)).cast<float>());
+                            bn.push_back(S.normal(int(i)).cast<float>());
+                        }
+                    if (seam_n > 0 && bp.size() >= 6) {
+                        c /= double(seam_n);
+                        std::vector<Eigen::Isometry3d> hinge;
+                        for (int x = -1; x <= 1; ++x)
+                            for (int y = -1; y <= 1; ++y)
+                                for (int z = -1; z <= 1; ++z) {
+                                    const Eigen::Vector3d axis(x, y, z);
+                                    // one of each pair of opposite axes
+                                    if (axis.isZero() || x < 0 ||
+                                        (x == 0 && (y < 0 || (y == 0 && z < 0))))
+                                        continue;
+                                    for (double deg : {20., 40., 60., 90., 120.})
+                                        for (double sgn : {-1., 1.}) {
+                                            Eigen::Isometry3d H = Eigen::Isometry3d::Identity();
+                                            H.linear() = Eigen::AngleAxisd(sgn * deg * M_PI / 180,
+                                                                           axis.normalized())
+                                                             .toRotationMatrix();
+                                            H.translation() = c - H.linear() * c;
+                                            hinge.push_back(label_motion[size_t(A)] * H);
+                                        }
+                                }
+                        hinge.push_back(label_motion[size_t(A)]);
+                        std::vector<std::pair<double, size_t>> hc(hinge.size());
+                        tbb::parallel_for(size_t(0), hinge.size(), [&](size_t k) {
+                            double cost = 0;
+                            for (size_t j = 0; j < bp.size(); ++j) {
+                                Eigen::Vector3f y;
+                                cost += point_cost(*T.tree, bp[j].cast<double>(),
+                                                   bn[j].cast<double>(), hinge[k], y);
+                            }
+                            hc[k] = {cost, k};
+                        });
+                        const size_t keep =
+                            std::min<size_t>(size_t(config.hinge_starts), hc.size());
+                        std::partial_sort(hc.begin(), hc.begin() + long(keep), hc.end());
+                        std::vector<Eigen::Isometry3d> fitted(keep);
+                        tbb::parallel_for(size_t(0), keep, [&](size_t k) {
+                            fitted[k] = fit_rigid(bp, bn, hinge[hc[k].second]);
+                        });
+                        for (const auto& M : fitted) {
+                            label_motion.push_back(M);
+                            label_inverse.push_back(M.inverse());
+                        }
+                        refill();
+                        if (!P.active.empty()) P.active.resize(size_t(L), 0);
+                    }
+                }
                 std::vector<int> trial = solve_dp();
                 if (config.limb_refit) {
                     // The chosen motions refitted on each part's samples (new labels), and
@@ -622,12 +693,10 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 };
                 const double now = limb_energy(labels), then = limb_energy(trial);
                 if (!(then < now - config.limb_gain)) continue;
-                // Try it: the limb relabelled, the labelling expanded again; kept only if the
-                // whole labelling's energy falls.
+                // Make it: the limb relabelled, the target relabelled to match, the labelling
+                // expanded again.
                 ++tries;
                 tried.push_back({A, B});
-                const std::vector<int> before = labels;
-                const double e_before = energy(P, before).total();
                 labels = trial;
                 // The target samples the limb now lands on take its labels (consistency).
                 for (size_t i : limb) {
@@ -637,20 +706,12 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 if (!P.active.empty())
                     for (size_t i : limb) P.active[size_t(labels[i])] = 1;
                 relabel_target(labels);
-                const double e_trial = energy(P, labels).total();
                 expand_again();
                 const double e_after = energy(P, labels).total();
-                if (std::getenv("VSCAN_ART_DEBUG"))
-                    std::fprintf(stderr,
-                                 "limb %d|%d (%zu parts, %zu samples): source %.1f -> %.1f, "
-                                 "energy %.1f -> %.1f -> %.1f\n",
-                                 A, B, order.size(), limb.size(), now, then, e_before, e_trial,
-                                 e_after);
                 // Kept even when the energy rose: a leg put right can first tear its
                 // neighbour's seam, put right by the next move; the best labelling seen is
                 // what is kept in the end.
                 moved_limb = true;
-                (void)e_before;
                 if (e_after < best_energy) {
                     best_energy = e_after;
                     best_labels = labels;
@@ -694,32 +755,6 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
         if (js.second == 0) js.first.setZero();
         js.first += 0.5 * (node_point[size_t(P.edges[e].a)] + node_point[size_t(P.edges[e].b)]);
         js.second += 1;
-    }
-    if (std::getenv("VSCAN_ART_DEBUG")) {
-        std::map<std::pair<int, int>, std::pair<double, int>> tear;
-        for (size_t e = 0; e < source_edges; ++e) {
-            const int a = sample_part[size_t(P.edges[e].a)], b = sample_part[size_t(P.edges[e].b)];
-            if (a == b) continue;
-            const int la = labels[size_t(P.edges[e].a)], lb = labels[size_t(P.edges[e].b)];
-            const double st =
-                std::abs(double((moved[size_t(P.edges[e].a) * size_t(L) + size_t(la)] -
-                                 moved[size_t(P.edges[e].b) * size_t(L) + size_t(lb)])
-                                    .norm() -
-                                edge_length[e]));
-            auto& x = tear[{std::min(a, b), std::max(a, b)}];
-            x.first += st / spacing;
-            x.second += 1;
-        }
-        for (size_t k = 0; k < used.size(); ++k) {
-            double dc = 0;
-            for (size_t i = 0; i < ns; ++i)
-                if (sample_part[i] == int(k)) dc += P.data[i * size_t(L) + size_t(used[k])];
-            std::fprintf(stderr, "part %zu (label %d): %d samples, data %.3f\n", k, used[k],
-                         count[size_t(used[k])], dc / count[size_t(used[k])]);
-        }
-        for (const auto& [ab, x] : tear)
-            std::fprintf(stderr, "  seam %d-%d: %d edges, mean stretch %.2f spacings\n", ab.first,
-                         ab.second, x.second, x.first / x.second);
     }
     for (const auto& [ab, js] : seam) {
         if (js.second < 2) continue;

@@ -69,9 +69,12 @@ struct ArticulateConfig {
     /// Limb moves after the labelling: a seam whose edges stretch by more than this many sample
     /// spacings on average is torn, and the parts beyond it are tried moved together.
     double tear_spacings = 2.0;
-    int limb_rounds = 8;       ///< rounds of limb moves (each keeps at most one)
-    int limb_tries = 12;       ///< limb moves tried at most (each an expansion)
-    bool limb_refit = true;    ///< refit a limb's chosen motions and choose again
+    int limb_rounds = 8;     ///< rounds of limb moves (each keeps at most one)
+    int limb_tries = 12;     ///< limb moves tried at most (each an expansion)
+    bool limb_refit = true;  ///< refit a limb's chosen motions and choose again
+    /// Hinge candidates per limb move: the limb's root part rotated about its seam with the
+    /// anchor, the best this many fitted by ICP (0: none).
+    int hinge_starts = 4;
     double limb_gain = 0.0;    ///< a move is tried when it lowers the limb's cost by more
     bool refine = true;        ///< per-part ICP after the labelling
     int refine_points = 4000;  ///< source points in the refinement (farthest-point sampled)
