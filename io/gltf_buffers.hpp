@@ -11,6 +11,7 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -90,15 +91,23 @@ struct Builder {
     /// Appends `bytes` of `data` to the buffer as a new view. target 0: none (animation and
     /// inverse-bind-matrix data must not have one).
     int view(const void* data, size_t bytes, int target, size_t stride = 0) {
+        return view_filled(bytes, target, stride, [&](unsigned char* out) {
+            if (bytes) std::memcpy(out, data, bytes);
+        });
+    }
+
+    /// A new view of `bytes` that fill(out) writes in place in the buffer: no temporary copy
+    /// of a large attribute (a scan's mesh has millions of vertices).
+    template <class Fill>
+    int view_filled(size_t bytes, int target, size_t stride, Fill&& fill) {
         tinygltf::BufferView view;
         view.buffer = 0;
         view.byteOffset = buffer.size();
         view.byteLength = bytes;
         view.byteStride = stride;
         view.target = target;
-        const auto* p = static_cast<const unsigned char*>(data);
-        buffer.insert(buffer.end(), p, p + bytes);
-        buffer.resize((buffer.size() + 3) / 4 * 4, 0);
+        buffer.resize(buffer.size() + (bytes + 3) / 4 * 4, 0);
+        fill(buffer.data() + view.byteOffset);
         model.bufferViews.push_back(view);
         return int(model.bufferViews.size()) - 1;
     }
@@ -143,18 +152,25 @@ struct Builder {
 
     /// `count` normals (x y z floats), written normalised.
     int normals(const float* xyz, size_t count) {
-        std::vector<float> unit(xyz, xyz + 3 * count);
-        for (size_t i = 0; i < count; ++i) normalise(&unit[3 * i]);
-        return floats(unit, TINYGLTF_TYPE_VEC3, count, TINYGLTF_TARGET_ARRAY_BUFFER);
+        const int v =
+            view_filled(12 * count, TINYGLTF_TARGET_ARRAY_BUFFER, 0, [&](unsigned char* out) {
+                for (size_t i = 0; i < count; ++i) {
+                    float n[3] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};
+                    normalise(n);
+                    std::memcpy(out + 12 * i, n, 12);
+                }
+            });
+        return accessor(v, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC3, count);
     }
 
     /// `count` 8-bit RGB colours as a normalised COLOR_0. Vertex attribute elements start on
     /// 4-byte boundaries, so each is padded to a stride of 4.
     int colors(const uint8_t* rgb, size_t count) {
-        std::vector<uint8_t> rgbx(4 * count, 0);
-        for (size_t i = 0; i < count; ++i) std::memcpy(&rgbx[4 * i], rgb + 3 * i, 3);
-        return accessor(view(rgbx.data(), rgbx.size(), TINYGLTF_TARGET_ARRAY_BUFFER, 4),
-                        TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC3, count, true);
+        const int v =
+            view_filled(4 * count, TINYGLTF_TARGET_ARRAY_BUFFER, 4, [&](unsigned char* out) {
+                for (size_t i = 0; i < count; ++i) std::memcpy(out + 4 * i, rgb + 3 * i, 3);
+            });
+        return accessor(v, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE, TINYGLTF_TYPE_VEC3, count, true);
     }
 
     /// The primitive's triangles (`count` uint32 vertex indices, three a triangle); without any
@@ -204,28 +220,56 @@ struct Builder {
         model.defaultScene = 0;
     }
 
-    /// Sets the asset, hands the buffer to the model (none when empty: a file without data) and
-    /// writes the .glb atomically (streamed to the temporary file, no copy of the whole file in
-    /// memory).
+    /// Sets the asset and writes the .glb atomically: the JSON chunk from tinygltf (the model
+    /// without its buffer, whose one entry is added to the JSON here), then the binary chunk
+    /// straight from `buffer`. tinygltf's own GLB writer copies the buffer first, which for a
+    /// scan's mesh is tens of MB at the export's peak (docs/SCANNER.md, memory).
     void write(const std::string& path) {
         model.asset.version = "2.0";
         model.asset.generator = "vscan";
         model.buffers.clear();
-        if (!buffer.empty()) {
-            tinygltf::Buffer gltf_buffer;
-            gltf_buffer.data = std::move(buffer);
-            model.buffers.push_back(std::move(gltf_buffer));
+        std::ostringstream json_stream;
+        tinygltf::TinyGLTF writer;
+        if (!writer.WriteGltfSceneToStream(&model, json_stream, false, false) ||
+            json_stream.str().empty() || json_stream.str().front() != '{') {
+            throw std::runtime_error("cannot encode glTF for '" + path + "'");
         }
-        buffer.clear();
+        std::string json = json_stream.str();
+        if (!buffer.empty()) {
+            json.insert(1, "\"buffers\":[{\"byteLength\":" + std::to_string(buffer.size()) + "}]" +
+                               (json.size() > 2 ? "," : ""));
+        }
+        json.resize((json.size() + 3) / 4 * 4, ' ');  // chunks are 4-byte aligned
+        buffer.resize((buffer.size() + 3) / 4 * 4, 0);
+        const uint64_t total =
+            12 + 8 + uint64_t(json.size()) + (buffer.empty() ? 0 : 8 + uint64_t(buffer.size()));
+        if (total > UINT32_MAX) {
+            throw std::runtime_error("cannot write '" + path + "': over the 4 GiB limit of .glb");
+        }
         write_atomically(path, [&](const std::string& tmp) {
             std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
             if (!out) throw std::runtime_error("cannot open '" + tmp + "' for writing");
-            tinygltf::TinyGLTF writer;
-            if (!writer.WriteGltfSceneToStream(&model, out, false, true))
-                throw std::runtime_error("cannot encode glTF for '" + path + "'");
+            auto u32 = [&](uint32_t v) {  // little-endian, as glTF requires
+                const unsigned char b[4] = {uint8_t(v), uint8_t(v >> 8), uint8_t(v >> 16),
+                                            uint8_t(v >> 24)};
+                out.write(reinterpret_cast<const char*>(b), 4);
+            };
+            out.write("glTF", 4);
+            u32(2);
+            u32(uint32_t(total));
+            u32(uint32_t(json.size()));
+            u32(0x4E4F534A);  // "JSON"
+            out.write(json.data(), std::streamsize(json.size()));
+            if (!buffer.empty()) {
+                u32(uint32_t(buffer.size()));
+                u32(0x004E4942);  // "BIN"
+                out.write(reinterpret_cast<const char*>(buffer.data()),
+                          std::streamsize(buffer.size()));
+            }
             out.close();
             if (!out) throw std::runtime_error("error while writing '" + tmp + "'");
         });
+        std::vector<unsigned char>().swap(buffer);
     }
 };
 

@@ -22,6 +22,8 @@ void add_mesh(gltf::Builder& b, const MeshView& mesh, const std::string& path) {
         if (!std::isfinite(mesh.positions[i]))
             gltf::fail(path, "mesh has non-finite vertex positions");
     if (n == 0) return;
+    // The whole buffer at once: grown view by view it would be copied at each doubling.
+    b.buffer.reserve(b.buffer.size() + 28 * n + 12 * mesh.triangles + 16);
     tinygltf::Primitive primitive;
     primitive.attributes["POSITION"] = b.positions(mesh.positions, n);
     primitive.attributes["NORMAL"] = b.normals(mesh.normals, n);

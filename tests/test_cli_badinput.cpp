@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "io/image_io.hpp"
+#include "io/mesh_io.hpp"
 #include "io/sequence.hpp"
 
 namespace fs = std::filesystem;
@@ -152,6 +153,19 @@ TEST_F(CliBadInput, GoodSequenceScans) {
     // The summary lists the files written, the map among them only when it is written.
     EXPECT_TRUE(fs::exists(out("map.vdb")));
     EXPECT_TRUE(contains(r.output, "mesh.glb, map.vdb, report.json}")) << r.output;
+    // `vscan mesh` meshes the saved map again: the scan's mesh, in every format.
+    const TriMesh scanned = read_mesh(out("mesh.ply"));
+    ASSERT_GT(scanned.n_faces(), 0u);
+    for (const char* name : {"again.ply", "again.glb", "again.obj"}) {
+        const std::string path = dir_->file(name);
+        const Result m = run_vscan("mesh " + quote(out("map.vdb")) + " -o " + quote(path));
+        ASSERT_EQ(m.code, 0) << m.output;
+        const TriMesh again = read_mesh(path);
+        EXPECT_EQ(again.n_faces(), scanned.n_faces()) << name;
+        if (std::string(name) != "again.obj") {  // OpenMesh's OBJ reader may split vertices
+            EXPECT_EQ(again.n_vertices(), scanned.n_vertices()) << name;
+        }
+    }
     const Result no_map = scan("--no-map");
     ASSERT_EQ(no_map.code, 0) << no_map.output;
     EXPECT_FALSE(fs::exists(out("map.vdb")));

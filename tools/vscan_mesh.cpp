@@ -1,7 +1,12 @@
 // vscan mesh: mesh a saved map again.
+#include <cctype>
 #include <cstdio>
 
+#include <filesystem>
+#include <string>
+
 #include "io/mesh_io.hpp"
+#include "scanner/mesh_export.hpp"
 #include "tools/commands.hpp"
 #include "tsdf/volume.hpp"
 
@@ -24,11 +29,25 @@ Command add_mesh_command(CLI::App& app) {
         ->capture_default_str();
     return {c, [a] {
                 const auto volume = tsdf::Volume::load(a->map);
-                const TriMesh mesh = volume.extract_mesh(a->min_weight);
-                write_mesh(a->output, mesh);
+                const tsdf::MeshArrays arrays = volume.extract_mesh_arrays(a->min_weight);
+                // .ply and .glb straight from marching cubes' arrays (as vscan scan writes
+                // them); .obj and .off through OpenMesh's writers.
+                std::string ext = std::filesystem::path(a->output).extension().string();
+                for (char& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+                size_t vertices = arrays.positions.size(), faces = arrays.triangles.size();
+                if (ext == ".ply") {
+                    write_ply(a->output, scanner::mesh_view(arrays));
+                } else if (ext == ".glb") {
+                    write_glb(a->output, scanner::mesh_view(arrays));
+                } else {
+                    const TriMesh mesh = tsdf::to_trimesh(arrays);
+                    write_mesh(a->output, mesh);
+                    vertices = mesh.n_vertices();
+                    faces = mesh.n_faces();
+                }
                 std::printf("%s: %zu vertices, %zu faces (from %zu leaves, voxel %.3f m)\n",
-                            a->output.c_str(), size_t(mesh.n_vertices()), size_t(mesh.n_faces()),
-                            volume.leaf_count(), volume.config().voxel_size);
+                            a->output.c_str(), vertices, faces, volume.leaf_count(),
+                            volume.config().voxel_size);
                 return 0;
             }};
 }

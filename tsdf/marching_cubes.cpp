@@ -7,6 +7,7 @@
 // (lower end, axis); one sort of the keys then numbers the vertices.
 #include <algorithm>
 #include <array>
+#include <climits>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
@@ -38,14 +39,18 @@ struct EdgeKeys {
     }
 };
 
-struct Vertex {
-    Eigen::Vector3f position, normal, color;
-};
-
+/// What one leaf contributes, compact: a large map's mesh has millions of vertices, and these
+/// temporaries set the peak memory of the export (docs/SCANNER.md). Vertices in the order the
+/// leaf emits them; a triangle corner is the leaf's own vertex (index >= 0), or, for an edge that
+/// a neighbour leaf owns, -1 - k for that edge's key foreign[k] (kMissing: none, never seen). Only
+/// the vertices on the leaf's lower faces (an end coordinate 0 in the leaf) can be a neighbour's
+/// corner: their keys are kept.
 struct LeafMesh {
-    std::vector<uint64_t> keys;  // one per vertex
-    std::vector<Vertex> vertices;
-    std::vector<std::array<uint64_t, 3>> triangles;  // edge keys
+    std::vector<Eigen::Vector3f> positions, normals;
+    std::vector<Rgb8> colors;
+    std::vector<std::array<int32_t, 3>> triangles;
+    std::vector<uint64_t> foreign;                     ///< keys of the neighbours' edges used
+    std::vector<std::pair<uint64_t, int32_t>> shared;  ///< (key, own index) on the lower faces
 };
 
 [[nodiscard]] constexpr int block_index(int x, int y, int z) {
@@ -108,12 +113,36 @@ Eigen::Vector3f voxel_color(ColorAccessor& acc, const openvdb::Coord& g) {
     return unpack_color(acc.getValue(g));
 }
 
+Rgb8 to_rgb8(const Eigen::Vector3f& c) {
+    Rgb8 r;
+    for (int k = 0; k < 3; ++k) r[k] = uint8_t(std::clamp(c[k], 0.0f, 255.0f) + 0.5f);
+    return r;
+}
+
+constexpr int32_t kMissing = INT32_MIN;  ///< a triangle corner without a vertex (never seen)
+
+/// A leaf's own edges (lower end inside it): per (x, y, z, axis), its vertex index or -1.
+using OwnEdges = std::array<int32_t, kLeafDim * kLeafDim * kLeafDim * 3>;
+
+[[nodiscard]] constexpr int own_edge(int x, int y, int z, int axis) {
+    return (((x * kLeafDim) + y) * kLeafDim + z) * 3 + axis;
+}
+
+/// Meshes one leaf into `out` (cleared first; its vectors keep their capacity, so one scratch
+/// LeafMesh per thread serves every leaf and each part is copied out at its exact size).
 void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight,
                ColorAccessor& color, float min_weight, float voxel_size, const EdgeKeys& key,
-               Block& b, LeafMesh& out) {
+               Block& b, OwnEdges& own, LeafMesh& out) {
+    out.positions.clear();
+    out.normals.clear();
+    out.colors.clear();
+    out.triangles.clear();
+    out.foreign.clear();
+    out.shared.clear();
     load_block(leaf, tsdf, weight, min_weight, b);
     const openvdb::Coord o = leaf.origin();
     constexpr int kStep[3] = {kBlock * kBlock, kBlock, 1};
+    own.fill(-1);
 
     // Vertices on the edges this leaf owns (lower end inside the leaf).
     for (int x = 0; x < kLeafDim; ++x) {
@@ -131,17 +160,19 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
                     const openvdb::Coord g0 = o.offsetBy(x, y, z);
                     openvdb::Coord g1 = g0;
                     g1[a] += 1;
-                    Vertex v;
-                    v.position = Eigen::Vector3f(float(g0.x()), float(g0.y()), float(g0.z()));
-                    v.position[a] += t;
-                    v.position *= voxel_size;
+                    Eigen::Vector3f position(float(g0.x()), float(g0.y()), float(g0.z()));
+                    position[a] += t;
                     const Eigen::Vector3f n = (1.0f - t) * voxel_gradient(tsdf, g0, f0) +
                                               t * voxel_gradient(tsdf, g1, f1);
                     const float len = n.norm();
-                    v.normal = len > 0 ? Eigen::Vector3f(n / len) : Eigen::Vector3f::Zero();
-                    v.color = voxel_color(color, g0) * (1.0f - t) + voxel_color(color, g1) * t;
-                    out.keys.push_back(key(g0, a));
-                    out.vertices.push_back(v);
+                    const int32_t index = int32_t(out.positions.size());
+                    own[size_t(own_edge(x, y, z, a))] = index;
+                    if (x == 0 || y == 0 || z == 0) out.shared.emplace_back(key(g0, a), index);
+                    out.positions.push_back(position * voxel_size);
+                    out.normals.push_back(len > 0 ? Eigen::Vector3f(n / len)
+                                                  : Eigen::Vector3f::Zero());
+                    out.colors.push_back(
+                        to_rgb8(voxel_color(color, g0) * (1.0f - t) + voxel_color(color, g1) * t));
                 }
             }
         }
@@ -166,12 +197,20 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
                 if (!all_ok) continue;
                 const auto& tris = table.triangles[size_t(config)];
                 for (int k = 0; tris[size_t(k)] >= 0; k += 3) {
-                    std::array<uint64_t, 3> tri;
+                    std::array<int32_t, 3> tri;
                     for (int m = 0; m < 3; ++m) {
                         const int e = tris[size_t(k + m)];
                         const int* lo = mc::kCornerOffset[mc::kEdgeCorners[e][0]];
-                        tri[size_t(m)] =
-                            key(o.offsetBy(x + lo[0], y + lo[1], z + lo[2]), mc::edge_axis(e));
+                        const int ex = x + lo[0], ey = y + lo[1], ez = z + lo[2];
+                        const int axis = mc::edge_axis(e);
+                        if (ex < kLeafDim && ey < kLeafDim && ez < kLeafDim) {
+                            // Both ends observed and the signs differ: the vertex exists.
+                            const int32_t v = own[size_t(own_edge(ex, ey, ez, axis))];
+                            tri[size_t(m)] = v >= 0 ? v : kMissing;
+                        } else {
+                            tri[size_t(m)] = -1 - int32_t(out.foreign.size());
+                            out.foreign.push_back(key(o.offsetBy(ex, ey, ez), axis));
+                        }
                     }
                     out.triangles.push_back(tri);
                 }
@@ -180,10 +219,16 @@ void mesh_leaf(const FloatLeaf& leaf, FloatAccessor& tsdf, FloatAccessor& weight
     }
 }
 
-Rgb8 to_rgb8(const Eigen::Vector3f& c) {
-    Rgb8 r;
-    for (int k = 0; k < 3; ++k) r[k] = uint8_t(std::clamp(c[k], 0.0f, 255.0f) + 0.5f);
-    return r;
+/// A copy of a scratch part at its exact size.
+LeafMesh exact_copy(const LeafMesh& m) {
+    LeafMesh c;
+    c.positions.assign(m.positions.begin(), m.positions.end());
+    c.normals.assign(m.normals.begin(), m.normals.end());
+    c.colors.assign(m.colors.begin(), m.colors.end());
+    c.triangles.assign(m.triangles.begin(), m.triangles.end());
+    c.foreign.assign(m.foreign.begin(), m.foreign.end());
+    c.shared.assign(m.shared.begin(), m.shared.end());
+    return c;
 }
 
 }  // namespace
@@ -207,84 +252,108 @@ MeshArrays Volume::extract_mesh_arrays(float min_weight) const {
         FloatAccessor weight_acc(weight->tree());
         ColorAccessor color_acc(color->tree());
         Block block;
+        OwnEdges own;
+        LeafMesh scratch;
         for (size_t i = r.begin(); i != r.end(); ++i) {
             if (leaves[i]->isEmpty()) continue;
             mesh_leaf(*leaves[i], tsdf_acc, weight_acc, color_acc, min_weight, config_.voxel_size,
-                      key, block, parts[i]);
+                      key, block, own, scratch);
+            if (!scratch.positions.empty() || !scratch.triangles.empty())
+                parts[i] = exact_copy(scratch);
         }
     });
 
-    // Number the vertices in leaf order (deterministic), then resolve triangle keys by sorting.
-    size_t n_vertices = 0, n_triangles = 0;
-    std::vector<size_t> vertex_offset(parts.size()), triangle_offset(parts.size());
+    // Number the vertices in leaf order (deterministic); the neighbours' edges are found by
+    // key among the vertices on the leaves' lower faces, sorted once.
+    size_t n_vertices = 0, n_shared = 0;
+    std::vector<size_t> vertex_offset(parts.size());
     for (size_t i = 0; i < parts.size(); ++i) {
         vertex_offset[i] = n_vertices;
-        triangle_offset[i] = n_triangles;
-        n_vertices += parts[i].vertices.size();
-        n_triangles += parts[i].triangles.size();
+        n_vertices += parts[i].positions.size();
+        n_shared += parts[i].shared.size();
     }
-    std::vector<std::pair<uint64_t, uint32_t>> index_of(n_vertices);
-    tbb::parallel_for(size_t(0), parts.size(), [&](size_t i) {
-        for (size_t k = 0; k < parts[i].keys.size(); ++k) {
-            index_of[vertex_offset[i] + k] = {parts[i].keys[k], uint32_t(vertex_offset[i] + k)};
-        }
-    });
-    tbb::parallel_sort(index_of.begin(), index_of.end());
+    if (n_vertices >= size_t(INT32_MAX)) {
+        throw std::runtime_error("tsdf::Volume::extract_mesh: more than 2^31 vertices");
+    }
+    std::vector<std::pair<uint64_t, int32_t>> shared;
+    shared.reserve(n_shared);
+    for (size_t i = 0; i < parts.size(); ++i) {
+        for (const auto& [k, index] : parts[i].shared)
+            shared.emplace_back(k, int32_t(vertex_offset[i]) + index);
+        std::vector<std::pair<uint64_t, int32_t>>().swap(parts[i].shared);
+    }
+    tbb::parallel_sort(shared.begin(), shared.end());
     // Every key a triangle names is a cut edge with both ends observed, which its owner leaf
     // emitted; -1 marks the impossible miss, and such a triangle is dropped.
-    std::vector<Eigen::Vector3i> triangles(n_triangles);
     tbb::parallel_for(size_t(0), parts.size(), [&](size_t i) {
-        for (size_t k = 0; k < parts[i].triangles.size(); ++k) {
-            Eigen::Vector3i& tri = triangles[triangle_offset[i] + k];
-            for (int m = 0; m < 3; ++m) {
-                const uint64_t edge = parts[i].triangles[k][size_t(m)];
-                auto it = std::lower_bound(index_of.begin(), index_of.end(),
-                                           std::pair<uint64_t, uint32_t>{edge, 0});
-                tri[m] = (it != index_of.end() && it->first == edge) ? int(it->second) : -1;
+        const int32_t offset = int32_t(vertex_offset[i]);
+        for (auto& tri : parts[i].triangles) {
+            for (int32_t& c : tri) {
+                if (c == kMissing) {
+                    c = -1;
+                    continue;
+                }
+                if (c >= 0) {
+                    c += offset;
+                    continue;
+                }
+                const uint64_t edge = parts[i].foreign[size_t(-1 - c)];
+                auto it = std::lower_bound(shared.begin(), shared.end(),
+                                           std::pair<uint64_t, int32_t>{edge, INT32_MIN});
+                c = (it != shared.end() && it->first == edge) ? it->second : -1;
             }
         }
+        std::vector<uint64_t>().swap(parts[i].foreign);
     });
-    // Each temporary goes as soon as it has been used: the mesh of a large map is hundreds of
-    // MB, and the export's peak is the scan's (docs/SCANNER.md, memory).
-    std::vector<std::pair<uint64_t, uint32_t>>().swap(index_of);
-    for (LeafMesh& part : parts) {
-        std::vector<uint64_t>().swap(part.keys);
-        std::vector<std::array<uint64_t, 3>>().swap(part.triangles);
-    }
+    std::vector<std::pair<uint64_t, int32_t>>().swap(shared);
 
     // Vertices on a cut edge whose cubes were all rejected (unobserved corner) stay unused.
-    std::vector<int> new_index(n_vertices, -1);
-    for (const auto& t : triangles) {
-        if (t.minCoeff() < 0) continue;
-        for (int m = 0; m < 3; ++m) new_index[size_t(t[m])] = 0;
+    std::vector<int32_t> new_index(n_vertices, -1);
+    size_t n_triangles = 0;
+    for (const LeafMesh& part : parts) {
+        for (const auto& t : part.triangles) {
+            if (std::min({t[0], t[1], t[2]}) < 0) continue;
+            for (int m = 0; m < 3; ++m) new_index[size_t(t[size_t(m)])] = 0;
+            ++n_triangles;
+        }
     }
     const size_t used = size_t(std::count(new_index.begin(), new_index.end(), 0));
     out.positions.reserve(used);
     out.normals.reserve(used);
     out.colors.reserve(used);
     for (size_t i = 0; i < parts.size(); ++i) {
-        for (size_t k = 0; k < parts[i].vertices.size(); ++k) {
-            int& idx = new_index[vertex_offset[i] + k];
+        LeafMesh& part = parts[i];
+        for (size_t k = 0; k < part.positions.size(); ++k) {
+            int32_t& idx = new_index[vertex_offset[i] + k];
             if (idx < 0) continue;
-            const Vertex& v = parts[i].vertices[k];
-            idx = int(out.positions.size());
-            out.positions.push_back(v.position);
-            out.normals.push_back(v.normal);
-            out.colors.push_back(to_rgb8(v.color));
+            idx = int32_t(out.positions.size());
+            out.positions.push_back(part.positions[k]);
+            out.normals.push_back(part.normals[k]);
+            out.colors.push_back(part.colors[k]);
         }
-        std::vector<Vertex>().swap(parts[i].vertices);
+        std::vector<Eigen::Vector3f>().swap(part.positions);
+        std::vector<Eigen::Vector3f>().swap(part.normals);
+        std::vector<Rgb8>().swap(part.colors);
     }
-    out.triangles.reserve(triangles.size());
-    for (const auto& t : triangles) {
-        if (t.minCoeff() < 0) continue;
-        out.triangles.emplace_back(new_index[size_t(t[0])], new_index[size_t(t[1])],
-                                   new_index[size_t(t[2])]);
+    // Each temporary goes as soon as it has been used: the mesh of a large map is hundreds of
+    // MB, and the export's peak is the scan's (docs/SCANNER.md, memory).
+    out.triangles.reserve(n_triangles);
+    for (LeafMesh& part : parts) {
+        for (const auto& t : part.triangles) {
+            if (std::min({t[0], t[1], t[2]}) < 0) continue;
+            out.triangles.emplace_back(new_index[size_t(t[0])], new_index[size_t(t[1])],
+                                       new_index[size_t(t[2])]);
+        }
+        std::vector<std::array<int32_t, 3>>().swap(part.triangles);
     }
     return out;
 }
 
 TriMesh Volume::extract_mesh(float min_weight) const {
-    const MeshArrays arrays = extract_mesh_arrays(min_weight);
+    return to_trimesh(extract_mesh_arrays(min_weight));
+}
+
+TriMesh to_trimesh(const MeshArrays& arrays) {
     TriMesh mesh;
     mesh.reserve(arrays.positions.size(), 3 * arrays.triangles.size() / 2, arrays.triangles.size());
     for (size_t i = 0; i < arrays.positions.size(); ++i) {

@@ -43,6 +43,10 @@ struct MeshArrays {
     std::vector<Eigen::Vector3i> triangles;  ///< counter-clockwise seen from outside
 };
 
+/// The arrays as an OpenMesh TriMesh (for the writers and algorithms that need one: .obj,
+/// .off); a face that would make it non-manifold is kept on its own copies of its 3 vertices.
+[[nodiscard]] TriMesh to_trimesh(const MeshArrays& arrays);
+
 struct IntegrateStats {
     size_t leaves_touched = 0;  ///< 8^3 leaves updated by this frame
     size_t leaves_new = 0;      ///< of which newly allocated
