@@ -1,11 +1,14 @@
 // The labelling and clustering of articulated registration: an expansion move by graph cut
 // against the enumeration of every move (metric pairwise costs, with and without the
 // consistency term), alpha-expansion on two labels against the enumeration of every labelling,
-// the energy's three terms on a problem small enough to add up by hand, mean-shift finding
-// planted modes of 6D motions, and the motion space's encoding round trip.
+// the energy's three terms on a problem small enough to add up by hand, the tree move (a
+// limb's parts relabelled at once) against the enumeration of its groups' labels, mean-shift
+// finding planted modes of 6D motions, and the motion space's encoding round trip.
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <random>
+#include <stdexcept>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -239,6 +242,88 @@ TEST(AlphaExpansion, EndsWhereNoExpansionMoveLowersTheEnergy) {
             EXPECT_GE(best_move_energy(p, alpha, labels), r.final.total() - 1e-9)
                 << "alpha " << alpha;
     }
+}
+
+/// A tree of four groups of nodes (0: nodes 0-1, 1: 2-3, 2: 4-5, 3: 6; parents -1, 0, 0, 1)
+/// and two nodes outside (7, 8); edges inside groups, between each group and its parent, to
+/// the outside and between the outside nodes, none between groups that are not parent and
+/// child. Pairwise costs: a random table per edge (not a metric), V(l, l) = 0.
+LabellingProblem tree_problem(int labels, std::mt19937& rng) {
+    LabellingProblem p;
+    p.nodes = 9;
+    p.labels = labels;
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (int i = 0; i < p.nodes * labels; ++i) p.data.push_back(u(rng));
+    p.edges = {{0, 1}, {2, 3}, {4, 5},          // inside groups
+               {1, 2}, {0, 3}, {1, 4}, {3, 6},  // group - parent
+               {0, 7}, {5, 8}, {6, 8}, {2, 7},  // to the outside
+               {7, 8}};
+    std::vector<double> table;
+    for (size_t e = 0; e < p.edges.size(); ++e)
+        for (int a = 0; a < labels; ++a)
+            for (int b = 0; b < labels; ++b) table.push_back(a == b ? 0.0 : u(rng));
+    p.pairwise = [table, labels](int e, int a, int b) {
+        return table[(size_t(e) * size_t(labels) + size_t(a)) * size_t(labels) + size_t(b)];
+    };
+    return p;
+}
+
+TEST(TreeMove, MatchesEnumerationOfTheGroupsLabels) {
+    const std::vector<int> group = {0, 0, 1, 1, 2, 2, 3, -1, -1}, parent = {-1, 0, 0, 1};
+    for (unsigned seed = 1; seed <= 10; ++seed) {
+        std::mt19937 rng(seed);
+        const LabellingProblem p = tree_problem(4, rng);
+        const std::vector<int> start = random_labels(p, rng);
+        // All labels, and a subset of them, as the candidates.
+        for (const std::vector<int>& candidates : {std::vector<int>{0, 1, 2, 3}, {3, 1}}) {
+            SCOPED_TRACE(testing::Message()
+                         << "seed " << seed << ", " << candidates.size() << " candidates");
+            const std::vector<int> moved = tree_move(p, start, group, parent, candidates);
+            // Every group takes one candidate; the outside keeps its labels.
+            for (int i = 0; i < p.nodes; ++i) {
+                if (group[size_t(i)] < 0) {
+                    EXPECT_EQ(moved[size_t(i)], start[size_t(i)]) << i;
+                    continue;
+                }
+                EXPECT_NE(std::find(candidates.begin(), candidates.end(), moved[size_t(i)]),
+                          candidates.end())
+                    << i;
+                for (int j = 0; j < p.nodes; ++j) {
+                    if (group[size_t(j)] == group[size_t(i)]) {
+                        EXPECT_EQ(moved[size_t(j)], moved[size_t(i)]) << i << " " << j;
+                    }
+                }
+            }
+            // Its energy is the least over every assignment of candidates to the four groups
+            // (no edge joins groups off the tree, so the move's cost is the energy's).
+            double best = INFINITY;
+            const size_t K = candidates.size();
+            for (size_t x = 0; x < K * K * K * K; ++x) {
+                std::vector<int> labels = start;
+                size_t code = x;
+                int pick[4];
+                for (int& k : pick) k = candidates[code % K], code /= K;
+                for (int i = 0; i < p.nodes; ++i)
+                    if (group[size_t(i)] >= 0) labels[size_t(i)] = pick[group[size_t(i)]];
+                best = std::min(best, energy(p, labels).total());
+            }
+            EXPECT_NEAR(energy(p, moved).total(), best, 1e-9);
+        }
+    }
+}
+
+TEST(TreeMove, RefusesAMalformedTree) {
+    std::mt19937 rng(1);
+    const LabellingProblem p = tree_problem(3, rng);
+    const std::vector<int> labels(9, 0), group = {0, 0, 1, 1, 2, 2, 3, -1, -1};
+    EXPECT_THROW((void)tree_move(p, labels, group, {0, 0, 0, 1}, {0, 1}), std::invalid_argument);
+    EXPECT_THROW((void)tree_move(p, labels, group, {-1, 0, 3, 1}, {0, 1}), std::invalid_argument);
+    EXPECT_THROW((void)tree_move(p, labels, group, {-1, 0, 0}, {0, 1}), std::invalid_argument);
+    EXPECT_THROW((void)tree_move(p, labels, group, {-1, 0, 0, 1}, {0, 3}), std::invalid_argument);
+    EXPECT_THROW((void)tree_move(p, std::vector<int>(8, 0), group, {-1, 0, 0, 1}, {0}),
+                 std::invalid_argument);
+    // No groups: nothing moves.
+    EXPECT_EQ(tree_move(p, labels, std::vector<int>(9, -1), {}, {0, 1}), labels);
 }
 
 TEST(Energy, HandComputedTerms) {

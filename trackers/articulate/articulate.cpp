@@ -514,77 +514,20 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
                 for (size_t i = 0; i < ns; ++i)
                     if (parent[size_t(labels[i])] != -2) limb.push_back(i);
                 if (limb.size() < 6 || 2 * limb.size() > ns) continue;
+                // Each part of the limb takes one label (all labels candidates: a limb's
+                // right motion may have lost to its twin's everywhere), by the tree move over
+                // the source samples (labelling.hpp); the target's nodes are held.
                 const auto solve_dp = [&]() {
-                    // Each part X of the limb takes one label: the least source energy over the
-                    // tree, by dynamic programming from the leaves. Unary: X's samples' data costs
-                    // and the seam cost to the parts outside the limb (their labels fixed);
-                    // pairwise: the seam cost between X and its parent in the tree.
-                    // Every label is a candidate (the small ones dropped above too: a limb's right
-                    // motion may have lost to its twin's everywhere).
-                    std::vector<int> cand_labels(static_cast<size_t>(L));
-                    std::iota(cand_labels.begin(), cand_labels.end(), 0);
-                    const size_t K = cand_labels.size();
+                    std::vector<int> group(size_t(P.nodes), -1), tree_parent(order.size(), -1);
                     const auto slot = [&](int label) {  // index of a part in `order`
-                        return size_t(std::find(order.begin(), order.end(), label) - order.begin());
+                        return int(std::find(order.begin(), order.end(), label) - order.begin());
                     };
-                    std::vector<std::vector<double>> unary(order.size(), std::vector<double>(K, 0));
-                    std::vector<std::vector<size_t>> tree_edges(order.size());  // to the parent
-                    for (size_t i : limb) {
-                        const size_t x = slot(labels[i]);
-                        for (size_t k = 0; k < K; ++k)
-                            unary[x][k] += P.data[i * size_t(L) + size_t(cand_labels[k])];
-                    }
-                    for (size_t e = 0; e < source_edges; ++e) {
-                        const int a = P.edges[e].a, b = P.edges[e].b;
-                        const int la = labels[size_t(a)], lb = labels[size_t(b)];
-                        const bool ia = parent[size_t(la)] != -2, ib = parent[size_t(lb)] != -2;
-                        if (!ia && !ib) continue;
-                        if (ia && ib) {
-                            if (la == lb) continue;
-                            if (parent[size_t(la)] == lb) tree_edges[slot(la)].push_back(e);
-                            if (parent[size_t(lb)] == la) tree_edges[slot(lb)].push_back(e);
-                            continue;  // seams off the tree: left to the expansion
-                        }
-                        const size_t x = slot(ia ? la : lb);
-                        for (size_t k = 0; k < K; ++k)
-                            unary[x][k] += ia ? P.pairwise(int(e), cand_labels[k], lb)
-                                              : P.pairwise(int(e), la, cand_labels[k]);
-                    }
-                    // cost[x][k]: the subtree of x with x labelled cand_labels[k]; choice of each
-                    // child given its parent's label.
-                    std::vector<std::vector<double>> sub = unary;
-                    std::vector<std::vector<size_t>> choice(order.size(),
-                                                            std::vector<size_t>(K, 0));
-                    for (size_t q = order.size(); q-- > 1;) {
-                        const size_t up = slot(parent[size_t(order[q])]);
-                        const int xl = order[q];
-                        for (size_t kp = 0; kp < K; ++kp) {
-                            double best_c = std::numeric_limits<double>::infinity();
-                            size_t best_k = 0;
-                            for (size_t k = 0; k < K; ++k) {
-                                double c = sub[q][k];
-                                for (size_t e : tree_edges[q]) {
-                                    const bool a_child = labels[size_t(P.edges[e].a)] == xl;
-                                    c += a_child
-                                             ? P.pairwise(int(e), cand_labels[k], cand_labels[kp])
-                                             : P.pairwise(int(e), cand_labels[kp], cand_labels[k]);
-                                }
-                                if (c < best_c) best_c = c, best_k = k;
-                            }
-                            sub[up][kp] += best_c;
-                            choice[q][kp] = best_k;
-                        }
-                    }
-                    size_t root_k = 0;
-                    for (size_t k = 1; k < K; ++k)
-                        if (sub[0][k] < sub[0][root_k]) root_k = k;
-                    std::vector<size_t> pick(order.size(), 0);
-                    pick[0] = root_k;
+                    for (size_t i : limb) group[i] = slot(labels[i]);
                     for (size_t q = 1; q < order.size(); ++q)
-                        pick[q] = choice[q][pick[slot(parent[size_t(order[q])])]];
-                    std::vector<int> trial = labels;
-                    for (size_t i : limb) trial[i] = cand_labels[pick[slot(labels[i])]];
-                    return trial;
+                        tree_parent[q] = slot(parent[size_t(order[q])]);
+                    std::vector<int> all(static_cast<size_t>(L));
+                    std::iota(all.begin(), all.end(), 0);
+                    return tree_move(P, labels, group, tree_parent, all);
                 };
                 if (config.hinge_starts > 0) {
                     // Hinge candidates for B: A's motion after a rotation about the seam's

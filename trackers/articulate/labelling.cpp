@@ -1,6 +1,7 @@
 #include "trackers/articulate/labelling.hpp"
 
 #include <algorithm>
+#include <limits>
 #include <stdexcept>
 
 #include <maxflow/graph.h>
@@ -156,6 +157,73 @@ ExpansionReport alpha_expansion(const LabellingProblem& p, std::vector<int>& lab
     }
     r.final = energy(p, labels);
     return r;
+}
+
+std::vector<int> tree_move(const LabellingProblem& p, const std::vector<int>& labels,
+                           const std::vector<int>& group, const std::vector<int>& parent,
+                           const std::vector<int>& candidates) {
+    const size_t G = parent.size(), K = candidates.size(), L = size_t(p.labels);
+    if (int(labels.size()) != p.nodes || int(group.size()) != p.nodes)
+        throw std::invalid_argument("tree_move: one label and one group per node expected");
+    for (size_t g = 0; g < G; ++g)
+        if (g == 0 ? parent[g] != -1 : (parent[g] < 0 || size_t(parent[g]) >= g))
+            throw std::invalid_argument("tree_move: parent[0] = -1 and parent[g] in [0, g)");
+    for (int g : group)
+        if (g < -1 || g >= int(G)) throw std::invalid_argument("tree_move: group out of range");
+    for (int c : candidates)
+        if (c < 0 || c >= p.labels) throw std::invalid_argument("tree_move: label out of range");
+    std::vector<int> out = labels;
+    if (G == 0 || K == 0) return out;
+    // sub[g][k]: the least cost of g's subtree with g labelled candidates[k].
+    std::vector<std::vector<double>> sub(G, std::vector<double>(K, 0.0));
+    std::vector<std::vector<size_t>> to_parent(G);  // edges between g and its parent
+    for (int i = 0; i < p.nodes; ++i) {
+        const int g = group[size_t(i)];
+        if (g < 0) continue;
+        for (size_t k = 0; k < K; ++k)
+            sub[size_t(g)][k] += p.data[size_t(i) * L + size_t(candidates[k])];
+    }
+    for (size_t e = 0; e < p.edges.size(); ++e) {
+        const int a = p.edges[e].a, b = p.edges[e].b;
+        const int ga = group[size_t(a)], gb = group[size_t(b)];
+        if (ga < 0 && gb < 0) continue;
+        if (ga >= 0 && gb >= 0) {
+            if (ga == gb) continue;  // one label inside a group: V(l, l) = 0
+            if (parent[size_t(ga)] == gb) to_parent[size_t(ga)].push_back(e);
+            if (parent[size_t(gb)] == ga) to_parent[size_t(gb)].push_back(e);
+            continue;
+        }
+        const size_t g = size_t(ga >= 0 ? ga : gb);
+        for (size_t k = 0; k < K; ++k)
+            sub[g][k] += ga >= 0 ? p.pairwise(int(e), candidates[k], labels[size_t(b)])
+                                 : p.pairwise(int(e), labels[size_t(a)], candidates[k]);
+    }
+    std::vector<std::vector<size_t>> choice(G, std::vector<size_t>(K, 0));
+    for (size_t g = G; g-- > 1;) {
+        const size_t up = size_t(parent[g]);
+        for (size_t kp = 0; kp < K; ++kp) {
+            double best = std::numeric_limits<double>::infinity();
+            size_t arg = 0;
+            for (size_t k = 0; k < K; ++k) {
+                double c = sub[g][k];
+                for (size_t e : to_parent[g]) {
+                    const bool a_in_g = group[size_t(p.edges[e].a)] == int(g);
+                    c += a_in_g ? p.pairwise(int(e), candidates[k], candidates[kp])
+                                : p.pairwise(int(e), candidates[kp], candidates[k]);
+                }
+                if (c < best) best = c, arg = k;
+            }
+            sub[up][kp] += best;
+            choice[g][kp] = arg;
+        }
+    }
+    std::vector<size_t> pick(G, 0);
+    for (size_t k = 1; k < K; ++k)
+        if (sub[0][k] < sub[0][pick[0]]) pick[0] = k;
+    for (size_t g = 1; g < G; ++g) pick[g] = choice[g][pick[size_t(parent[g])]];
+    for (int i = 0; i < p.nodes; ++i)
+        if (group[size_t(i)] >= 0) out[size_t(i)] = candidates[pick[size_t(group[size_t(i)])]];
+    return out;
 }
 
 }  // namespace vscan::articulate

@@ -50,6 +50,21 @@ bool expansion_move(const LabellingProblem& problem, int alpha, std::vector<int>
 [[nodiscard]] std::vector<int> brute_force_move(const LabellingProblem& problem, int alpha,
                                                 const std::vector<int>& labels);
 
+/// @brief A block move over a tree of groups of nodes (the parts of a limb): every group takes
+/// one label of `candidates` at once, the choice of least energy over the data of the groups'
+/// nodes and the pairwise terms of the edges that touch a group, the other nodes' labels held.
+/// `group`: per node its group (-1: not moved); `parent`: per group its parent, -1 for group 0
+/// and in [0, g) for group g. Edges between two groups count where the groups are parent and
+/// child, and are left out otherwise; the consistency term is left out. Exact, by dynamic
+/// programming from the leaves (groups x candidates^2 pairwise evaluations per tree edge).
+/// Returns `labels` with the groups' nodes relabelled. Throws std::invalid_argument on a
+/// malformed tree or sizes.
+[[nodiscard]] std::vector<int> tree_move(const LabellingProblem& problem,
+                                         const std::vector<int>& labels,
+                                         const std::vector<int>& group,
+                                         const std::vector<int>& parent,
+                                         const std::vector<int>& candidates);
+
 struct ExpansionReport {
     int cycles = 0, moves = 0;  ///< cycles over the labels, moves that lowered the energy
     EnergyTerms initial, final;
