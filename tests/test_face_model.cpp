@@ -193,6 +193,28 @@ TEST(FaceModel, BoundsAndFreezing) {
     EXPECT_EQ(hi[6], 1.0);
     EXPECT_EQ(lo[6 + K], s.identity[0]);
     EXPECT_EQ(hi[6 + K], s.identity[0]);
+    // The scale, after the identity: free in [0.75, 1 / 0.75] with it (or on its own), else
+    // pinned.
+    const int sp = model.scale_parameter();
+    ASSERT_EQ(sp, 6 + K + I);
+    ASSERT_EQ(sp, model.dim() - 1);
+    EXPECT_EQ(model.value()[sp], 1.0);
+    EXPECT_EQ(lo[sp], 1.0);
+    EXPECT_EQ(hi[sp], 1.0);
+    model.set_frozen(false, true, false);
+    EXPECT_EQ(model.lower()[sp], 0.75);
+    EXPECT_EQ(model.upper()[sp], 1.0 / 0.75);
+    EXPECT_EQ(model.lower()[6 + K], s.identity[0]);
+    // A held pose: its six components pinned to the value 0 (the pose has no value).
+    model.set_pose_frozen(true);
+    for (int i = 0; i < 6; ++i) {
+        EXPECT_EQ(model.lower()[i], 0.0);
+        EXPECT_EQ(model.upper()[i], 0.0);
+        EXPECT_EQ(model.value()[i], 0.0);
+    }
+    EXPECT_EQ(model.upper()[6], 1.0);
+    model.set_pose_frozen(false);
+    EXPECT_TRUE(std::isinf(model.lower()[0]));
 }
 
 /// The vertex that expression / identity delta `d` moves most, and its displacement.

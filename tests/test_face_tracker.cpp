@@ -181,6 +181,60 @@ TEST(FaceTracker, NoisySequenceKeepsBoundsAndAccuracy) {
     EXPECT_LT(v_sum / n, 1.2);
 }
 
+/// Mean weight RMSE and face vertex error (mm) of the built-in face tracked over `frames` noisy
+/// frames of seed 1 with colour, under `config`; `photometric` counts the frames the colour
+/// term was in.
+std::pair<double, double> track_with_colour(const FaceTrackerConfig& config, int frames,
+                                            int* photometric = nullptr) {
+    const BlendshapeRig rig = default_face();
+    FaceSynthConfig c;
+    c.frames = frames;
+    const auto truth = synth_face_motion(rig, c);
+    FaceTracker tracker(rig, config);
+    double w = 0, v = 0;
+    for (int n = 0; n < frames; ++n) {
+        const FaceSynthFrame f =
+            render_face(rig, truth[size_t(n)], c.K, c.noise, datasets::frame_seed(c.seed, n),
+                        nullptr, c.appearance);
+        const FaceFrameResult r = tracker.track(f.depth, c.K, std::nullopt, nullptr, &f.color);
+        EXPECT_TRUE(r.face_found) << "frame " << n;
+        if (photometric && r.photometric > 0) ++*photometric;
+        if (n == 0) {
+            EXPECT_EQ(r.photometric, 0) << "no previous frame to see the texture in";
+        }
+        for (int k = 0; k < rig.expressions(); ++k) {
+            EXPECT_GE(r.state.weights[k], 0.0);
+            EXPECT_LE(r.state.weights[k], 1.0);
+        }
+        w += std::sqrt((r.state.weights - truth[size_t(n)].weights).squaredNorm() /
+                       rig.expressions());
+        v += face_vertex_error_mm(rig, r.state, truth[size_t(n)]);
+    }
+    return {w / frames, v / frames};
+}
+
+TEST(FaceTracker, ColourTermTracksTheTextureAndAlternationRuns) {
+    // 12 noisy frames with the synthetic skin texture, depth and colour only (no landmarks).
+    FaceTrackerConfig off;
+    off.photometric_weight = 0;
+    FaceTrackerConfig on = off;
+    on.photometric_weight = 1;
+    int used = 0;
+    const auto a = track_with_colour(off, 12), b = track_with_colour(on, 12, &used);
+    std::printf("weight RMSE %.4f -> %.4f, face vertex error %.3f -> %.3f mm with colour\n",
+                a.first, b.first, a.second, b.second);
+    EXPECT_EQ(used, 11) << "the colour term is in every frame after the first";
+    EXPECT_LT(b.second, a.second) << "colour brings the face vertices closer";
+    EXPECT_LT(b.first, 0.12);
+    // Alternating pose and weights tracks too (measured against the joint solve in
+    // docs/FACE.md).
+    FaceTrackerConfig alt = off;
+    alt.alternate_rounds = 3;
+    const auto c = track_with_colour(alt, 6);
+    EXPECT_LT(c.first, 0.15);
+    EXPECT_LT(c.second, 1.5);
+}
+
 TEST(FaceTracker, NoFaceThenFoundAgain) {
     const BlendshapeRig rig = default_face();
     FaceState truth;

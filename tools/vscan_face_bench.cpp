@@ -68,6 +68,10 @@ Command add_face_bench_command(CLI::App& app) {
                   "Share of the calibration frames left out of the mean (the first ones)")
         ->capture_default_str()
         ->check(CLI::Range(0.0, 1.0));
+    c->add_option("--alternate", a->tracker.alternate_rounds,
+                  "Alternate pose and weights in N rounds instead of the joint solve (0: joint)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_flag("!--no-noise", a->noise, "Exact depth");
     c->add_option("--max-points", a->tracker.max_points)->capture_default_str();
     c->add_option("--rigid-iterations", a->tracker.rigid_iterations)->capture_default_str();
@@ -106,6 +110,10 @@ Command add_face_bench_command(CLI::App& app) {
         ->check(CLI::NonNegativeNumber);
     c->add_option("--photometric-memory", a->tracker.photometric_memory,
                   "Frames the colour term's model texture averages (1: the previous frame)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--photometric-stride", a->tracker.photometric_stride,
+                  "Every Nth of the depth term's model points in the colour term")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
     c->add_option("--rigid-photometric", a->tracker.rigid_photometric,

@@ -517,6 +517,7 @@ Eigen::VectorXd FaceModel::lower() const {
     v.segment(6 + x_.size(), y_.size()) =
         freeze_identity_ ? y_ : Eigen::VectorXd::Constant(y_.size(), -3.0);
     v[scale_parameter()] = freeze_scale_ ? s_ : 0.75;
+    if (freeze_pose_) v.head<6>().setZero();  // value() is 0 there: the step is pinned
     return v;
 }
 
@@ -526,6 +527,7 @@ Eigen::VectorXd FaceModel::upper() const {
     v.segment(6 + x_.size(), y_.size()) =
         freeze_identity_ ? y_ : Eigen::VectorXd::Constant(y_.size(), 3.0);
     v[scale_parameter()] = freeze_scale_ ? s_ : 1.0 / 0.75;
+    if (freeze_pose_) v.head<6>().setZero();
     return v;
 }
 

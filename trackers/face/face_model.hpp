@@ -108,6 +108,9 @@ class FaceModel final : public icp::Model {
     void set_frozen(bool expressions, bool identity) {
         set_frozen(expressions, identity, identity);
     }
+    /// Holds the head pose where it is (its six step components pinned to 0): alternating pose
+    /// and weights.
+    void set_pose_frozen(bool pose) { freeze_pose_ = pose; }
     void set_frozen(bool expressions, bool identity, bool scale) {
         freeze_expressions_ = expressions;
         freeze_identity_ = identity;
@@ -127,7 +130,8 @@ class FaceModel final : public icp::Model {
     Eigen::Vector3d t_ = Eigen::Vector3d::Zero();
     Eigen::VectorXd x_, y_;
     double s_ = 1.0;
-    bool freeze_expressions_ = false, freeze_identity_ = true, freeze_scale_ = true;
+    bool freeze_expressions_ = false, freeze_identity_ = true, freeze_scale_ = true,
+         freeze_pose_ = false;
     std::vector<Eigen::Vector3d> local_, current_;  // per model point: e(y, x) unscaled; camera
     std::vector<Eigen::Vector3d> normals_;          // per model point: neutral, model frame
     void update();

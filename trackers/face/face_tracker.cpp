@@ -85,6 +85,8 @@ void FaceTracker::set_calibrating(bool on) {
         previous_.identity = mean / double(identity_samples_.size() - first);
         previous_.scale = scale / double(identity_samples_.size() - first);
         identity_samples_.clear();
+        // The texture starts afresh on the held identity.
+        std::fill(texture_count_.begin(), texture_count_.end(), 0);
     }
     calibrating_ = on;
 }
@@ -209,8 +211,22 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     if (photometric.grey && !colour_points.empty()) terms.push_back(&colour);
     model_.set_frozen(false, !free_identity, !(free_identity && config_.calibrate_scale));
     sc.max_iterations = config_.full_iterations * iterations_scale;
-    const icp::SolverReport rep = icp::minimise(model_, terms, sc);
-    r.iterations += rep.iterations;
+    if (config_.alternate_rounds <= 0) {
+        r.iterations += icp::minimise(model_, terms, sc).iterations;
+    } else {
+        // Alternation (for measuring against the joint solve): the weights (and identity,
+        // calibrating) with the pose held, then the pose with them held, round by round.
+        const int rounds = config_.alternate_rounds;
+        sc.max_iterations = std::max(1, sc.max_iterations / (2 * rounds));
+        for (int k = 0; k < rounds; ++k) {
+            model_.set_pose_frozen(true);
+            r.iterations += icp::minimise(model_, terms, sc).iterations;
+            model_.set_pose_frozen(false);
+            model_.set_frozen(true, true, true);
+            r.iterations += icp::minimise(model_, terms, sc).iterations;
+            model_.set_frozen(false, !free_identity, !(free_identity && config_.calibrate_scale));
+        }
+    }
     const icp::TermReport tr = data.report(model_);
     r.rmse_mm = 1e3 * tr.rmse;
     r.matches = tr.inliers;
@@ -238,12 +254,16 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
 FaceTracker::Photometric FaceTracker::photometric_points(const Intrinsics& K,
                                                          const Image<float>& grey) {
     Photometric out;
-    if (!(config_.photometric_weight > 0) || grey.empty() || previous_grey_.empty() ||
-        previous_grey_.width != grey.width || previous_grey_.height != grey.height)
+    // Not while calibrating: the texture is sampled at model points that the identity and scale
+    // move, and it would hold them where the first frames' identity put them (measured on the
+    // built-in face at scale 1.06: calibrated 1.033 with the term, 1.056 without).
+    if (calibrating_ || !(config_.photometric_weight > 0) || grey.empty() ||
+        previous_grey_.empty() || previous_grey_.width != grey.width ||
+        previous_grey_.height != grey.height)
         return out;
     out.grey = &grey;
     model_.set(previous_);
-    for (size_t i = 0; i < data_points_; ++i) {
+    for (size_t i = 0; i < data_points_; i += size_t(std::max(1, config_.photometric_stride))) {
         const Eigen::Vector3d p = model_.point(i), n = model_.normal(i);
         // Facing the camera (a grazing view smears the texture), and not hidden: the previous
         // frame's depth at its pixel within 5 mm of it.

@@ -36,7 +36,11 @@ struct FaceTrackerConfig {
     double temporal_weight = 1;        ///< relative (see face_tracker.cpp)
     double sparsity_weight = 1;
     double damping = 1;
-    double fail_ratio = 3.0;      ///< RMSE over this x the recent median re-initialises
+    double fail_ratio = 3.0;  ///< RMSE over this x the recent median re-initialises
+    /// 0: pose and weights solved jointly in the joint stage; N > 0: alternated instead, N
+    /// rounds of the weights with the pose held then the pose with the weights held, the joint
+    /// stage's iterations shared among them.
+    int alternate_rounds = 0;
     bool calibrate_scale = true;  ///< calibration fits the person's scale too
     double scale_sigma = 0.1;     ///< the scale's prior: a Gaussian about 1 of this deviation
     /// Calibration holds the mean over the fitted frames after this share of them (the first
@@ -50,12 +54,13 @@ struct FaceTrackerConfig {
     /// The colour term (photometric.hpp; 0: off): relative weight (see face_tracker.cpp), the
     /// Huber scale on the grey residual ([0, 1]), the blur of the grey image (pixels), and
     /// whether the rigid stage uses it too.
-    double photometric_weight = 0;
-    double photometric_kernel = 0.05;
+    double photometric_weight = 1;
+    double photometric_kernel = 0.002;
     double photometric_blur_px = 1.0;
     /// The model's texture: each point's grey value is the running mean of what the last
     /// `photometric_memory` frames saw at it (1: the previous frame alone).
-    int photometric_memory = 1;
+    int photometric_memory = 100;
+    int photometric_stride = 1;  ///< every Nth of the depth term's model points in the term
     bool rigid_photometric = false;
     /// The first frame's pose: model +z (the face's front) towards the camera, y up.
     bool facing_camera = true;

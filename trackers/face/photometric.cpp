@@ -84,22 +84,39 @@ void PhotometricTerm::update(const icp::Model& model) {
 }
 
 void PhotometricTerm::linearise(const icp::Model& model, icp::NormalEquations& equations) const {
-    // In parallel over the observations, in a fixed order of parts (the same sums for any
-    // number of threads), as the core's data terms are.
-    equations.accumulate(observations_.size(), [&](size_t k, icp::NormalEquations& eq) {
-        if (weights_[k] <= 0) return;
+    // Rows are stacked, scaled by the square root of their weight, into blocks of up to 64 rows
+    // over the same parameter blocks, each added as one product (H += J^T J): one rank-1 update
+    // per point would cost as much as the rest of the joint stage.
+    constexpr int kRows = 64;
+    icp::PointJacobian J;
+    Eigen::MatrixXd rows(kRows, 0);
+    Eigen::VectorXd r(kRows);
+    std::vector<int> blocks;
+    int n = 0;
+    auto flush = [&] {
+        if (n > 0) equations.add(blocks, rows.topRows(n), r.head(n), weight_);
+        n = 0;
+    };
+    for (size_t k = 0; k < observations_.size(); ++k) {
+        if (weights_[k] <= 0) continue;
         const size_t i = observations_[k].model_point;
         Eigen::Vector2d uv, g;
         Eigen::Matrix<double, 2, 3> Jp;
-        double r = 0;
-        if (!residual(model, k, r, &uv, &g) || !view_.project(model.point(i), uv, &Jp)) return;
-        thread_local icp::PointJacobian J;
-        thread_local Eigen::RowVectorXd row;
+        double res = 0;
+        if (!residual(model, k, res, &uv, &g) || !view_.project(model.point(i), uv, &Jp)) continue;
         model.jacobian(i, J);
+        if (n > 0 && (J.blocks != blocks || J.J.cols() != rows.cols())) flush();
+        if (n == 0) {
+            blocks = J.blocks;
+            if (rows.cols() != J.J.cols()) rows.resize(kRows, J.J.cols());
+        }
         // r = I(pi(m)) - c, J = grad I^T d pi / d p d m / d x.
-        row.noalias() = (g.transpose() * Jp) * J.J;
-        eq.add(J.blocks, row, Eigen::Matrix<double, 1, 1>(r), weight_ * weights_[k]);
-    });
+        const double s = std::sqrt(weights_[k]);
+        rows.row(n).noalias() = s * ((g.transpose() * Jp) * J.J);
+        r[n] = s * res;
+        if (++n == kRows) flush();
+    }
+    flush();
 }
 
 double PhotometricTerm::cost(const icp::Model& model, const Eigen::VectorXd&) const {
