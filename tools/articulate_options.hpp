@@ -62,6 +62,18 @@ inline void add_articulate_options(CLI::App* c, articulate::ArticulateConfig& a)
         ->capture_default_str()
         ->check(CLI::Range(0.0, 0.5))
         ->group(g);
+    c->add_option("--limb-moves", a.limb_tries,
+                  "Limb moves tried at most after the labelling: the parts beyond a torn seam "
+                  "relabelled together (0: none)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber)
+        ->group(g);
+    c->add_option("--tear", a.tear_spacings,
+                  "A seam whose edges stretch by more than this many sample spacings on average "
+                  "is torn (limb moves)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber)
+        ->group(g);
     c->add_option("--joint-weight", a.joint_weight,
                   "Weight of the joint term in the per-part refinement")
         ->capture_default_str()

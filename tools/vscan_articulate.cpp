@@ -163,6 +163,8 @@ int run(const ArticulateArgs& a) {
                             {"samples", {r.source_samples, r.target_samples}},
                             {"motions_sampled", r.motions},
                             {"modes", r.modes},
+                            {"proposals", r.proposals},
+                            {"limb_moves", r.limb_moves},
                             {"parts", parts},
                             {"joints", joints},
                             {"labelling",

@@ -187,10 +187,10 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     // Data costs and partners of the samples of `from` under every label's motion M.
     const auto fill = [&](const Shape& from, const icp::KdTreeSearch& to_dense,
                           const icp::KdTreeSearch& to_samples, int offset, int partner_offset,
-                          const std::vector<Eigen::Isometry3d>& M) {
+                          const std::vector<Eigen::Isometry3d>& M, int first_label = 0) {
         tbb::parallel_for(size_t(0), from.samples.size(), [&](size_t i) {
             const Eigen::Vector3d p = from.point(int(i)), n = from.normal(int(i));
-            for (int l = 0; l < L; ++l) {
+            for (int l = first_label; l < L; ++l) {
                 Eigen::Vector3f y;
                 const double cost = point_cost(to_dense, p, n, M[size_t(l)], y);
                 const size_t k = (size_t(offset) + i) * size_t(L) + size_t(l);
@@ -454,14 +454,25 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     std::vector<int> best_labels = labels;
     std::vector<char> best_active = P.active;
     double best_energy = energy(P, labels).total();
-    const auto refill = [&]() {  // the costs of every label, after labels were added
+    const auto refill = [&]() {  // the tables widened to labels added, their costs filled
+        const int L0 = L;
         L = int(label_motion.size());
+        if (L == L0) return;
+        std::vector<double> data(size_t(P.nodes) * size_t(L), 1.0);
+        std::vector<int> partner(size_t(P.nodes) * size_t(L), -1);
+        std::vector<Eigen::Vector3f> at(size_t(P.nodes) * size_t(L), Eigen::Vector3f::Zero());
+        for (size_t i = 0; i < size_t(P.nodes); ++i)
+            for (size_t l = 0; l < size_t(L0); ++l) {
+                data[i * size_t(L) + l] = P.data[i * size_t(L0) + l];
+                partner[i * size_t(L) + l] = P.partner[i * size_t(L0) + l];
+                at[i * size_t(L) + l] = moved[i * size_t(L0) + l];
+            }
         P.labels = L;
-        P.data.assign(size_t(P.nodes) * size_t(L), 1.0);
-        P.partner.assign(size_t(P.nodes) * size_t(L), -1);
-        moved.assign(size_t(P.nodes) * size_t(L), Eigen::Vector3f::Zero());
-        fill(S, *T.tree, target_samples, 0, int(ns), label_motion);
-        fill(T, *S.tree, source_samples, int(ns), 0, label_inverse);
+        P.data = std::move(data);
+        P.partner = std::move(partner);
+        moved = std::move(at);
+        fill(S, *T.tree, target_samples, 0, int(ns), label_motion, L0);
+        fill(T, *S.tree, source_samples, int(ns), 0, label_inverse, L0);
     };
     for (int round = 0, tries = 0; round < config.limb_rounds && tries < config.limb_tries;
          ++round) {
