@@ -298,7 +298,7 @@ Rgb8 to_rgb8(const Eigen::Vector3f& c) {
 
 void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
                   const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config,
-                  const Prediction* previous, Prediction& out) {
+                  const Prediction* previous, Prediction& out, const Image<float>* fused_depth) {
     if (config.level < 0 || config.level > 4) {
         throw std::invalid_argument("raycast: level must be in [0, 4], got " +
                                     std::to_string(config.level));
@@ -307,6 +307,12 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
     // Checked before `out` changes: it may be *previous.
     const bool use_previous =
         previous && previous->depth.width == K.width && previous->depth.height == K.height;
+    if (fused_depth && (fused_depth->width != K.width || fused_depth->height != K.height)) {
+        throw std::invalid_argument("raycast: the fused depth is " +
+                                    std::to_string(fused_depth->width) + "x" +
+                                    std::to_string(fused_depth->height) + ", the prediction " +
+                                    std::to_string(K.width) + "x" + std::to_string(K.height));
+    }
     // The range estimate: the previous prediction's surface seen from the new pose (nearest
     // point per pixel), and where none lands, the previous depth of the same pixel. Warped, the
     // estimate follows depth edges and fast rotations, where the same pixel's previous depth
@@ -360,6 +366,7 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
                 // Every pixel is written exactly once, hit or miss: `out` may hold old data.
                 const float d_prev =
                     use_previous ? range[size_t(v) * size_t(K.width) + size_t(u)] : 0.0f;
+                const float d_fused = fused_depth ? (*fused_depth)(u, v) : 0.0f;
                 out.vertices(u, v) = invalid_point();
                 out.normals(u, v) = invalid_point();
                 out.color(u, v) = Rgb8(0, 0, 0);
@@ -374,21 +381,28 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
                 const Ray ray{o, r_world * inv_vs, r_cam.norm()};
                 float t_hit = 0;
                 March result = March::kMiss;
+                // The range estimates: the last prediction's surface and the depth just fused.
+                // Either moved a little at most, so the surface is looked for from there,
+                // forwards or backwards; failing that, the ray is marched from a truncation
+                // band before the estimate, then over the rest of its range.
+                const bool fused_apart = d_fused > 0 && !(std::abs(d_fused - d_prev) <= trunc);
                 if (d_prev > 0) {
-                    // Range estimate from the last prediction: the surface moved a little at
-                    // most, so look for it from there, forwards or backwards; failing that,
-                    // march from a truncation band before it, then over the rest of the ray.
                     result = search_near(sampler, ray, std::clamp(d_prev, t_near, t_far), t_near,
                                          t_far, vs, trunc, t_hit);
-                    const float t_start = std::max(d_prev - trunc, t_near);
-                    if (result != March::kHit) {
-                        result = march(sampler, ray, t_start, t_far, vs, t_hit);
-                    }
+                }
+                if (result != March::kHit && fused_apart) {
+                    result = search_near(sampler, ray, std::clamp(d_fused, t_near, t_far), t_near,
+                                         t_far, vs, trunc, t_hit);
+                }
+                const float d_start = d_prev > 0 ? d_prev : d_fused;
+                if (result != March::kHit && d_start > 0) {
+                    const float t_start = std::max(d_start - trunc, t_near);
+                    result = march(sampler, ray, t_start, t_far, vs, t_hit);
                     if (result != March::kHit && t_start > t_near) {
                         result = march(sampler, ray, t_near, std::min(t_start + trunc, t_far), vs,
                                        t_hit);
                     }
-                } else {
+                } else if (result != March::kHit && !fused_depth) {
                     result = march(sampler, ray, t_near, t_far, vs, t_hit);
                 }
                 if (result != March::kHit) continue;

@@ -2,8 +2,8 @@
 /// @brief Raycasting the TSDF into the model prediction that the next frame is tracked against.
 #include <Eigen/Geometry>
 
-#include "io/intrinsics.hpp"
 #include "io/image.hpp"
+#include "io/intrinsics.hpp"
 #include "tsdf/volume.hpp"
 
 namespace vscan::raycast {
@@ -61,8 +61,17 @@ Prediction raycast(const tsdf::Volume& volume, const Intrinsics& K,
 /// raycast() into an existing prediction, reusing its images (fresh multi-MB images cost
 /// milliseconds in page faults). `out` may be `*previous`: the range estimate is taken from it
 /// before any pixel is overwritten, so one Prediction can be raycast in place frame after frame.
+///
+/// `fused_depth`, when given, is the depth (camera z in metres, 0 where none) of the frame just
+/// integrated at T_world_camera, at the prediction's resolution (the scanner's raycast follows
+/// each integration at the same pose). It is a second range estimate, and it says where no ray
+/// is needed: a pixel where neither the previous prediction nor that frame sees a surface is
+/// left empty instead of being marched over its whole range. New surface can appear only where
+/// the frame measured it, so what such a pixel could still meet is old surface disoccluded
+/// behind a hole of the frame, where the next frame has no point to pair with it either.
 void raycast_into(const tsdf::Volume& volume, const Intrinsics& K,
                   const Eigen::Isometry3d& T_world_camera, const RaycastConfig& config,
-                  const Prediction* previous, Prediction& out);
+                  const Prediction* previous, Prediction& out,
+                  const Image<float>* fused_depth = nullptr);
 
 }  // namespace vscan::raycast

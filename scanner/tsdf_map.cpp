@@ -1,5 +1,6 @@
 #include "scanner/tsdf_map.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <istream>
 #include <ostream>
@@ -15,21 +16,26 @@ namespace vscan::scanner {
 TsdfMap::TsdfMap(const tsdf::VolumeConfig& volume, const raycast::RaycastConfig& raycast)
     : volume_(volume), raycast_(raycast) {}
 
-void TsdfMap::integrate(const Frame& frame, const FramePyramid& /*pyramid*/, const Intrinsics& K,
+void TsdfMap::integrate(const Frame& frame, const FramePyramid& pyramid, const Intrinsics& K,
                         const Eigen::Isometry3d& T_world_camera) {
     // The raw depth: projective TSDF integration does its own averaging over frames.
     volume_.integrate(frame.depth, frame.color, K, T_world_camera, growth_);
+    // The pyramid's depth at the prediction's level, for the raycast at this pose.
+    const size_t level = size_t(std::max(0, raycast_.level));
+    has_fused_depth_ = level < pyramid.levels.size() && !pyramid.levels[level].depth.empty();
+    if (has_fused_depth_) fused_depth_ = pyramid.levels[level].depth;
 }
 
 void TsdfMap::predict(const Intrinsics& K, const Eigen::Isometry3d& T_world_camera,
                       raycast::Prediction& out) {
     // In place: each pixel starts its ray from its own previous depth, and the images are
     // reused rather than allocated every frame.
-    if (out.depth.empty()) {
-        out = raycast::raycast(volume_, K, T_world_camera, raycast_);
-    } else {
-        raycast::raycast_into(volume_, K, T_world_camera, raycast_, &out, out);
-    }
+    const Intrinsics K_level = K.level(raycast_.level);
+    const bool fused = has_fused_depth_ && fused_depth_.width == K_level.width &&
+                       fused_depth_.height == K_level.height;
+    raycast::raycast_into(volume_, K, T_world_camera, raycast_, out.depth.empty() ? nullptr : &out,
+                          out, fused ? &fused_depth_ : nullptr);
+    has_fused_depth_ = false;
 }
 
 MapExportResult TsdfMap::export_to(const MapExportOptions& options) const {

@@ -8,8 +8,8 @@
 namespace vscan::scanner {
 
 /// @brief tsdf::Volume as a map: integrate() is projective TSDF integration of the raw depth
-/// and colour, predict() raycasts in place (each pixel starts from its previous depth), export
-/// writes mesh.ply / mesh.glb (marching cubes) and map.vdb.
+/// and colour, predict() raycasts in place (each pixel starts from its previous depth and from
+/// the depth just integrated), export writes mesh.ply / mesh.glb (marching cubes) and map.vdb.
 class TsdfMap final : public Map {
   public:
     TsdfMap(const tsdf::VolumeConfig& volume, const raycast::RaycastConfig& raycast);
@@ -30,6 +30,11 @@ class TsdfMap final : public Map {
   private:
     tsdf::Volume volume_;
     raycast::RaycastConfig raycast_;
+    /// The depth just integrated, at the prediction's level, for the raycast that follows it
+    /// (raycast_into's fused_depth); has_fused_depth_ false once used (the image keeps its
+    /// memory from frame to frame).
+    Image<float> fused_depth_;
+    bool has_fused_depth_ = false;
 };
 
 }  // namespace vscan::scanner

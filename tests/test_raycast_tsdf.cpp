@@ -165,6 +165,53 @@ TEST(RaycastTsdf, PreviousPredictionGivesTheSameResult) {
     }
 }
 
+// The depth just fused at the raycast's pose is a range estimate like the previous prediction,
+// and where neither sees a surface no ray is cast.
+TEST(RaycastTsdf, FusedDepthStartsRaysAndNoneLeavesThePixelEmpty) {
+    const tsdf::Volume vol = fused_sphere(0.3, front_eyes());
+    const Intrinsics K = make_intrinsics(320, 240, 262.5);
+    const auto T = look_at({0.02, -0.11, -0.89}, {0.01, 0.0, 0.0});
+    const Prediction plain = raycast(vol, K, T);
+    // The estimate 1.5 cm off the surface (within the truncation band, either side), and
+    // nothing on the right half of the image.
+    Image<float> fused(K.width, K.height, 0.0f);
+    for (int v = 0; v < K.height; ++v) {
+        for (int u = 0; u < K.width / 2; ++u) {
+            const float d = plain.depth(u, v);
+            if (d > 0) fused(u, v) = d + ((u + v) % 2 ? 0.015f : -0.015f);
+        }
+    }
+    Prediction ranged;
+    raycast_into(vol, K, T, {}, nullptr, ranged, &fused);
+    int hits_left = 0, lost = 0, moved = 0, hits_right = 0;
+    for (int v = 0; v < K.height; ++v) {
+        for (int u = 0; u < K.width; ++u) {
+            const float a = plain.depth(u, v), b = ranged.depth(u, v);
+            if (u >= K.width / 2) {
+                hits_right += b > 0;
+                continue;
+            }
+            hits_left += a > 0;
+            if ((a > 0) != (b > 0)) {
+                ++lost;
+            } else if (a > 0 && std::abs(a - b) > 1e-3) {
+                ++moved;  // a grazing ray's other crossing, within a voxel or two
+            }
+        }
+    }
+    EXPECT_GT(hits_left, 10000);
+    EXPECT_LT(lost, hits_left / 1000);
+    EXPECT_LT(moved, hits_left / 200);
+    EXPECT_EQ(hits_right, 0);
+    // Without the fused depth every ray is cast: the right half is found again.
+    Prediction all;
+    raycast_into(vol, K, T, {}, nullptr, all, nullptr);
+    EXPECT_EQ(all.depth.data, plain.depth.data);
+    // A fused depth of another size than the prediction is refused.
+    const Image<float> small(K.width / 2, K.height / 2, 0.0f);
+    EXPECT_THROW(raycast_into(vol, K, T, {}, nullptr, ranged, &small), std::invalid_argument);
+}
+
 TEST(RaycastTsdf, WallDepthNormalAndColour) {
     const Intrinsics K = make_intrinsics(320, 240, 262.5);
     tsdf::Volume vol;

@@ -64,7 +64,11 @@ TEST(TsdfMap, IntegrateAndPredictEqualTheVolumeAndRaycastItWraps) {
     map.integrate(f, pyramid, K, Eigen::Isometry3d::Identity());
     volume.integrate(f.depth, f.color, K, Eigen::Isometry3d::Identity());
     map.predict(K, Eigen::Isometry3d::Identity(), via_map);
-    direct = raycast::raycast(volume, K, Eigen::Isometry3d::Identity());
+    // The map's raycast starts from the depth it has just fused (the pyramid's, at the
+    // prediction's level 0 here), as well as from its previous prediction.
+    const Image<float>* fused = &pyramid.levels[0].depth;
+    raycast::raycast_into(volume, K, Eigen::Isometry3d::Identity(), raycast::RaycastConfig{},
+                          nullptr, direct, fused);
     EXPECT_TRUE(same_bits(via_map.vertices, direct.vertices));
     EXPECT_TRUE(same_bits(via_map.normals, direct.normals));
 
@@ -72,7 +76,7 @@ TEST(TsdfMap, IntegrateAndPredictEqualTheVolumeAndRaycastItWraps) {
     map.integrate(f, pyramid, K, T2);
     volume.integrate(f.depth, f.color, K, T2);
     map.predict(K, T2, via_map);
-    raycast::raycast_into(volume, K, T2, raycast::RaycastConfig{}, &direct, direct);
+    raycast::raycast_into(volume, K, T2, raycast::RaycastConfig{}, &direct, direct, fused);
     EXPECT_TRUE(same_bits(via_map.vertices, direct.vertices));
     EXPECT_TRUE(same_bits(via_map.normals, direct.normals));
     EXPECT_EQ(via_map.depth.data, direct.depth.data);
