@@ -290,7 +290,8 @@ TEST(RegisterArticulated, HorseGallopPair) {
     for (size_t i = 0; i < sp.size(); ++i)
         close += (r.points[i] - tp.points[i].cast<double>()).norm() < 0.05 * D;
     const double share = double(close) / double(sp.size());
-    // Measured 86.7% (15 parts) at 1d064a2. Earlier states of the library gave 80-84%, where
+    // Measured 86.7% (15 parts) at 1d064a2; 86.5% (15 parts) at 61148c6, with and without
+    // limb moves (none changes a part here). Earlier states of the library gave 80-84%, where
     // three lower-leg parts (about 1000 vertices) took the motion that lays them on the other
     // leg: within 0.4% of the diagonal of the target's surface, 16-20% of their own place.
     EXPECT_GT(share, 0.85) << r.transforms.size() << " parts";

@@ -678,6 +678,7 @@ ArticulateResult register_articulated(const icp::PointCloud& source_cloud,
     }
     labels = best_labels;
     P.active = best_active;
+    if (!P.active.empty()) P.active.resize(size_t(L), 0);  // labels added since: unused
     R.final_energy = energy(P, labels);
     R.expansion.final = R.final_energy;
     // Parts: the labels the source uses, largest first.
