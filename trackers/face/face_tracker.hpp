@@ -9,7 +9,9 @@
 ///      depth by projective lookup, icp::ProjectiveSearch), temporal smoothness and an l1
 ///      sparsity prior on the weights, damping, the weights' [0, 1] bounds as the core's box;
 ///      plus, when the frame has 2D landmarks, the core's ProjectedLandmarkTerm on the rig's
-///      landmark vertices (pixels, Huber kernel; the rigid landmarks in step 2 as well);
+///      landmark vertices (pixels, Huber kernel; the rigid landmarks in step 2 as well); and,
+///      with colour, the colour term (photometric.hpp): each model point keeps the grey value
+///      of the model's texture, a running mean of what the tracked frames saw at it;
 ///   4. failure detection: a frame whose data RMSE is far above the recent ones starts again
 ///      from the rigid pose with neutral weights, and keeps the better fit.
 /// Identity weights (when the rig has identity shapes) and the person's scale are fitted on the
