@@ -93,8 +93,11 @@ struct IntensityModel {
 
     /// Bilinear (I, Iu, Iv) at continuous pixel (x, y); false where any of the 4 is empty.
     bool sample(float x, float y, Eigen::Vector3f& out) const {
-        const int u0 = int(std::floor(x)), v0 = int(std::floor(y));
-        if (u0 < 0 || v0 < 0 || u0 + 1 >= width || v0 + 1 >= height) return false;
+        // x, y >= 0 first (false on NaN): then int() is the floor, where std::floor without
+        // SSE4.1 (the x86-64 baseline) is a branchy call.
+        if (!(x >= 0.0f && y >= 0.0f)) return false;
+        const int u0 = int(x), v0 = int(y);
+        if (u0 + 1 >= width || v0 + 1 >= height) return false;
         const float a = x - float(u0), b = y - float(v0);
         const Eigen::Vector3f* p = igrad.data() + size_t(v0) * width + u0;
         out = bilinear_blend(p[0], p[1], p[width], p[width + 1], a, b);
@@ -210,42 +213,69 @@ VSCAN_SIMD_CLONES void residual_block(const Association& a, int m, bool normal_g
     }
 }
 
+/// Pass D of the photometric rows: for each geometric inlier of a block, the model's bilinear
+/// (I, dI/du, dI/dv) at its continuous model pixel and the source intensity, gathered once (the
+/// one random access) so that the rows' arithmetic is a plain loop (photometric_rows). ok is 0
+/// where there is no row: not an inlier, no source intensity, or a model pixel without one.
+struct IntensitySamples {
+    float i[kChunk], iu[kChunk], iv[kChunk], is[kChunk];
+    int ok[kChunk];
+};
+
+int gather_intensity(int m, const float* source_intensity, const IntensityModel& model,
+                     const Block& b, IntensitySamples& s) {
+    int count = 0;
+    for (int k = 0; k < m; ++k) {
+        Eigen::Vector3f igrad = Eigen::Vector3f::Zero();
+        const float is = source_intensity[k];
+        const bool ok = b.inlier[k] && std::isfinite(is) && model.sample(b.mu[k], b.mv[k], igrad);
+        s.ok[k] = ok ? 1 : 0;
+        s.i[k] = ok ? igrad[0] : 0.0f;
+        s.iu[k] = ok ? igrad[1] : 0.0f;
+        s.iv[k] = ok ? igrad[2] : 0.0f;
+        s.is[k] = ok ? is : 0.0f;
+        count += ok ? 1 : 0;
+    }
+    return count;
+}
+
 /// Photometric rows for the geometric inliers of a block (see align_projective): r = I_model(x)
 /// - I_source(p) at the continuous model pixel x of p, Jacobian [((p_w - c) x g)^T, g^T] with
 /// g = R_world_model J_project(p_m)^T grad I_model(x). Rows sqrt(w) [J r] into X (w the Huber
 /// weight alone: the balance against the geometric term is set per level, see
-/// photometric_weight), zeros where there is no row; returns the number of rows.
-int photometric_block(const Association& a, int m, const float* source_intensity,
-                      const IntensityModel& model, const Block& b, Accumulator::Buffer& X) {
-    const Eigen::Vector3f pivot = a.pivot;
-    int count = 0;
+/// photometric_weight), zeros where there is no row. Branch-free, like residual_block.
+VSCAN_SIMD_CLONES void photometric_rows(const Association& a, int m, const Block& __restrict b,
+                                        const IntensitySamples& __restrict s,
+                                        Accumulator::Buffer& __restrict X) {
+    const float fx = a.fx, fy = a.fy, delta = a.color_huber_delta;
+    const float cx = a.pivot.x(), cy = a.pivot.y(), cz = a.pivot.z();
+    const Eigen::Matrix3f& R = a.R_world_model;
+    const float r00 = R(0, 0), r01 = R(0, 1), r02 = R(0, 2), r10 = R(1, 0), r11 = R(1, 1),
+                r12 = R(1, 2), r20 = R(2, 0), r21 = R(2, 1), r22 = R(2, 2);
+    float *x0 = X.col(0).data(), *x1 = X.col(1).data(), *x2 = X.col(2).data(),
+          *x3 = X.col(3).data(), *x4 = X.col(4).data(), *x5 = X.col(5).data(),
+          *x6 = X.col(6).data();
     for (int k = 0; k < m; ++k) {
-        Eigen::Vector3f igrad;
-        const float is = source_intensity[k];
-        if (!b.inlier[k] || !std::isfinite(is) || !model.sample(b.mu[k], b.mv[k], igrad)) {
-            X.row(k).setZero();
-            continue;
-        }
-        const float r = igrad[0] - is;
-        const float z = b.pm[2][k], inv_z = 1.0f / z;
-        const float gu = a.fx * igrad[1] * inv_z, gv = a.fy * igrad[2] * inv_z;
+        const bool ok = s.ok[k] != 0;
+        const float r = s.i[k] - s.is[k];
+        const float inv_z = 1.0f / b.pm[2][k];
         // J_project^T grad I: d(u, v)/d p_m = [fx/z 0 -fx x/z^2; 0 fy/z -fy y/z^2].
-        const Eigen::Vector3f g_model(gu, gv, -(gu * b.pm[0][k] + gv * b.pm[1][k]) * inv_z);
-        const Eigen::Vector3f g = a.R_world_model * g_model;
-        const Eigen::Vector3f arm(b.pw[0][k] - pivot.x(), b.pw[1][k] - pivot.y(),
-                                  b.pw[2][k] - pivot.z());
-        const Eigen::Vector3f rot = arm.cross(g);
-        const float s = std::sqrt(RobustKernel::huber_weight(r, a.color_huber_delta));
-        X(k, 0) = s * rot.x();
-        X(k, 1) = s * rot.y();
-        X(k, 2) = s * rot.z();
-        X(k, 3) = s * g.x();
-        X(k, 4) = s * g.y();
-        X(k, 5) = s * g.z();
-        X(k, 6) = s * r;
-        ++count;
+        const float gu = fx * s.iu[k] * inv_z, gv = fy * s.iv[k] * inv_z;
+        const float gz = -(gu * b.pm[0][k] + gv * b.pm[1][k]) * inv_z;
+        const float g0 = r00 * gu + r01 * gv + r02 * gz;
+        const float g1 = r10 * gu + r11 * gv + r12 * gz;
+        const float g2 = r20 * gu + r21 * gv + r22 * gz;
+        const float ax = b.pw[0][k] - cx, ay = b.pw[1][k] - cy, az = b.pw[2][k] - cz;
+        const float w = std::sqrt(RobustKernel::huber_weight(r, delta));
+        // Selects, not products: a lane without a row may hold NaN (1 / 0 depth).
+        x0[k] = ok ? w * (ay * g2 - az * g1) : 0.0f;
+        x1[k] = ok ? w * (az * g0 - ax * g2) : 0.0f;
+        x2[k] = ok ? w * (ax * g1 - ay * g0) : 0.0f;
+        x3[k] = ok ? w * g0 : 0.0f;
+        x4[k] = ok ? w * g1 : 0.0f;
+        x5[k] = ok ? w * g2 : 0.0f;
+        x6[k] = ok ? w * r : 0.0f;
     }
-    return count;
 }
 
 /// KinectFusion's projective data association and point-to-plane linearisation (Newcombe et al.
@@ -299,9 +329,13 @@ void accumulate_row(const Association& a, const SourceLevel& source, const Proje
         const double sum_r2 = Eigen::Map<const Eigen::VectorXf>(b.r, m).squaredNorm();
         if (geometric) acc.commit(m, size_t(inliers), sum_r2, systems.geometric);
         if (intensity) {
+            IntensitySamples samples;
             const int rows =
-                photometric_block(a, m, source.intensity->row(row) + u0, *intensity, b, acc.X);
-            if (rows) acc.commit(m, size_t(rows), 0.0, systems.photometric);
+                gather_intensity(m, source.intensity->row(row) + u0, *intensity, b, samples);
+            if (rows) {
+                photometric_rows(a, m, b, samples, acc.X);
+                acc.commit(m, size_t(rows), 0.0, systems.photometric);
+            }
         }
     }
 }
