@@ -407,6 +407,7 @@ void raycast_into(const tsdf::Volume& volume, const Intrinsics& K_full,
                 }
                 if (result != March::kHit) continue;
                 const Eigen::Vector3f q_hit = ray.o + t_hit * ray.dir;
+                if (config.compute_color) color_sampler.prefetch(q_hit);
                 // Normal: central differences of trilinear samples (the analytic gradient of
                 // the trilinear cell alone is visibly faceted: 1.7 vs 0.6 degrees median), or
                 // that cell gradient next to unobserved voxels.

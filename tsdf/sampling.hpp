@@ -226,6 +226,20 @@ class Sampler {
         return true;
     }
 
+    /// Starts loading the cell of index-space point q into the cache (its leaf is looked up now),
+    /// for a trilinear read a little later: the raycaster asks for a hit's colour before it
+    /// computes the normal, so that the colour's cache misses overlap with that work.
+    void prefetch(const Eigen::Vector3f& q) {
+        const Cell c = cell_of(q);
+        const int x = c.ijk.x(), y = c.ijk.y(), z = c.ijk.z();
+        const Slot& l = slot(x, y, z);
+        if (!l.leaf) return;
+        const openvdb::Index n = openvdb::Index(((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
+        for (const openvdb::Index k : {openvdb::Index(0), kOffset[3], kOffset[5], kOffset[7]}) {
+            if (n + k < Leaf::SIZE) __builtin_prefetch(l.data + n + k);
+        }
+    }
+
     /// Trilinear value at index-space point q; false where any corner is unobserved.
     bool trilinear(const Eigen::Vector3f& q, Value& out) {
         const Cell c = cell_of(q);
