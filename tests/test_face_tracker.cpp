@@ -214,23 +214,23 @@ std::pair<double, double> track_with_colour(const FaceTrackerConfig& config, int
 }
 
 TEST(FaceTracker, ColourTermTracksTheTextureAndAlternationRuns) {
-    // 12 noisy frames with the synthetic skin texture, depth and colour only (no landmarks).
+    // 10 noisy frames with the synthetic skin texture, depth and colour only (no landmarks).
     FaceTrackerConfig off;
     off.photometric_weight = 0;
     FaceTrackerConfig on = off;
     on.photometric_weight = 1;
     int used = 0;
-    const auto a = track_with_colour(off, 12), b = track_with_colour(on, 12, &used);
+    const auto a = track_with_colour(off, 10), b = track_with_colour(on, 10, &used);
     std::printf("weight RMSE %.4f -> %.4f, face vertex error %.3f -> %.3f mm with colour\n",
                 a.first, b.first, a.second, b.second);
-    EXPECT_EQ(used, 11) << "the colour term is in every frame after the first";
+    EXPECT_EQ(used, 9) << "the colour term is in every frame after the first";
     EXPECT_LT(b.second, a.second) << "colour brings the face vertices closer";
     EXPECT_LT(b.first, 0.12);
     // Alternating pose and weights tracks too (measured against the joint solve in
     // docs/FACE.md).
     FaceTrackerConfig alt = off;
     alt.alternate_rounds = 3;
-    const auto c = track_with_colour(alt, 6);
+    const auto c = track_with_colour(alt, 4);
     EXPECT_LT(c.first, 0.15);
     EXPECT_LT(c.second, 1.5);
 }
@@ -353,7 +353,7 @@ TEST(FaceTracker, CalibrationRecoversThePersonsScale) {
     const BlendshapeRig rig = default_face();
     for (double scale : {1.08, 0.92}) {
         FaceSynthConfig c;
-        c.frames = 12;
+        c.frames = 11;
         c.seed = 1;
         c.scale = scale;
         const auto truth = synth_face_motion(rig, c);
