@@ -87,7 +87,8 @@ struct SequenceStartArgs {
     std::string init = "articulated";
     bool no_guard = false;
     double guard_margin = 0.0;
-    articulate::ArticulateConfig articulate;  ///< of --init articulated
+    /// of --init articulated (no limb moves by default: sequence_articulate_defaults)
+    articulate::ArticulateConfig articulate = articulate::sequence_articulate_defaults();
 
     [[nodiscard]] articulate::SequenceTrackConfig config() const {
         articulate::SequenceTrackConfig track;

@@ -29,9 +29,19 @@ enum class SequenceInit {
 [[nodiscard]] SequenceInit parse_sequence_init(const std::string& name);
 [[nodiscard]] const char* to_string(SequenceInit init);
 
+/// The articulated registration of a sequence's starts: the pair defaults without limb moves.
+/// Between consecutive frames a limb moves little, and the moves cost the horse gallop's depth
+/// views accuracy (deform-bench --sequence horse_gallop, 2026-12-22: worst visible RMSE 8.96 %
+/// without, 11.46 % with the pairs' 12).
+[[nodiscard]] inline ArticulateConfig sequence_articulate_defaults() {
+    ArticulateConfig c;
+    c.limb_tries = 0;
+    return c;
+}
+
 struct SequenceTrackConfig {
     SequenceInit init = SequenceInit::Articulated;
-    ArticulateConfig articulate;
+    ArticulateConfig articulate = sequence_articulate_defaults();
     /// Also register from the previous result and keep the better fit (false: the
     /// articulated start's result always, unless articulation fails).
     bool guard = true;
