@@ -31,7 +31,10 @@ JOBS="${JOBS:-2}"
 # same command as CliHand.RefusesBadInputNamingTheFile, which writes every output too).
 # FaceTracker.IctFaceOneFrame (real model data, 20 s under ASan) runs the tracker code that the
 # built-in face's tracker tests sanitize.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|HandTracker\.RecoversAfterJump|CliHand\.TracksASyntheticSequence|FaceTracker\.IctFaceOneFrame|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
+# ArticulatedSequence.LargeHingeMotionTrackedOnlyWithTheArticulatedStart (179 s under ASan, the
+# slowest sanitized test: three two-frame hinge sequences) runs the guarded articulated start
+# that ArticulatedSequence.GuardKeepsTheBetterFit sanitizes, on the same shape.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|HandTracker\.RecoversAfterJump|CliHand\.TracksASyntheticSequence|FaceTracker\.IctFaceOneFrame|ArticulatedSequence\.LargeHingeMotion|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
