@@ -33,14 +33,14 @@ using io_detail::FlatMesh;
 using io_detail::flatten;
 using io_detail::kDefaultColor;
 
-namespace {
-
 std::string lowercase_extension(const std::string& path) {
     std::string ext = fs::path(path).extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(),
                    [](unsigned char c) { return char(std::tolower(c)); });
     return ext;
 }
+
+namespace {
 
 /// Appends a value's bytes in little-endian order (PLY "binary_little_endian").
 template <class T>

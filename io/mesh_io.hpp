@@ -40,6 +40,8 @@ void write_glb(const std::string& path, const MeshView& mesh);
 void write_glb_animation(const std::string& path, const TriMesh& mesh,
                          const std::vector<std::vector<Eigen::Vector3f>>& frames,
                          const std::vector<double>& times);
+/// The extension of `path` in lower case, with its dot (".ply"; empty when none).
+[[nodiscard]] std::string lowercase_extension(const std::string& path);
 /// Picks the writer from the extension (.ply, .glb, .obj, .off); throws on an unknown one.
 void write_mesh(const std::string& path, const TriMesh& mesh);
 

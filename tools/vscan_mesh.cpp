@@ -1,8 +1,5 @@
 // vscan mesh: mesh a saved map again.
-#include <cctype>
 #include <cstdio>
-
-#include <filesystem>
 #include <string>
 
 #include "io/mesh_io.hpp"
@@ -32,8 +29,7 @@ Command add_mesh_command(CLI::App& app) {
                 const tsdf::MeshArrays arrays = volume.extract_mesh_arrays(a->min_weight);
                 // .ply and .glb straight from marching cubes' arrays (as vscan scan writes
                 // them); .obj and .off through OpenMesh's writers.
-                std::string ext = std::filesystem::path(a->output).extension().string();
-                for (char& ch : ext) ch = char(std::tolower(static_cast<unsigned char>(ch)));
+                const std::string ext = lowercase_extension(a->output);
                 size_t vertices = arrays.positions.size(), faces = arrays.triangles.size();
                 if (ext == ".ply") {
                     write_ply(a->output, scanner::mesh_view(arrays));
