@@ -34,7 +34,13 @@ JOBS="${JOBS:-2}"
 # ArticulatedSequence.LargeHingeMotionTrackedOnlyWithTheArticulatedStart (179 s under ASan, the
 # slowest sanitized test: three two-frame hinge sequences) runs the guarded articulated start
 # that ArticulatedSequence.GuardKeepsTheBetterFit sanitizes, on the same shape.
-EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|HandTracker\.RecoversAfterJump|CliHand\.TracksASyntheticSequence|FaceTracker\.IctFaceOneFrame|ArticulatedSequence\.LargeHingeMotion|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
+# FaceLandmarks.LandmarksRecoverAnExpressionDepthAloneDoesNot (130 s under ASan: eighteen
+# tracked frames, six seeds by three landmark settings, for a statistical bound) runs the
+# landmark term that CliFaceLandmarks sanitizes end to end (synth-face's landmarks tracked by
+# vscan face). CliDeform.TracksASequenceIntoFramesAnAnimationAndAReport (84 s: two three-frame
+# sequence runs) runs the guarded articulated start that ArticulatedSequence.GuardKeepsTheBetterFit
+# sanitizes; the CLI's pair, depth-image and bad-input tests still run here.
+EXCLUDE="${VSCAN_SANITIZE_EXCLUDE-RealSequences|NonRigid\.HorseGallop|RegisterArticulated\.HorseGallopPair|CliArticulate\.RegistersHingedBoxes|HandTracker\.CalibratesScale|HandTracker\.RecoversAfterJump|CliHand\.TracksASyntheticSequence|FaceTracker\.IctFaceOneFrame|ArticulatedSequence\.LargeHingeMotion|FaceLandmarks\.LandmarksRecoverAnExpression|CliDeform\.TracksASequence|SynthScan\.TracksFuses|SurfelScan\.SyntheticDefault|BlobTest\.PointToPointAndSparseRecoverThirtyDegrees|BlobTest\.RobustKernelsAndSparseBeatL2WithOutliers}"
 
 # The synthetic sequences the scan tests share are read from the release build's cache
 # (tests/synth_cache.hpp; tools/test.sh fills it, and it is filled here when empty): generating
