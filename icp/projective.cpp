@@ -76,19 +76,40 @@ struct IntensityModel {
     int width = 0, height = 0;
     std::vector<Eigen::Vector3f> igrad;  ///< (I, dI/du, dI/dv) per model pixel
 
-    explicit IntensityModel(const Image<float>& I) : width(I.width), height(I.height) {
+    /// `I` with its central differences, and no sample at the model's depth discontinuities
+    /// (see ProjectiveIcpConfig::color_discontinuity): a pixel whose world-frame vertex is
+    /// further from a horizontal or vertical neighbour's than `fraction` of its range from
+    /// `camera` is emptied after the differences are taken (so the bilinear lookups that touch it
+    /// are refused). Emptying it before would empty its neighbours' gradients too: measured
+    /// worse (synthetic default 2.6 -> 2.9 mm ATE). `fraction` 0: no mask.
+    IntensityModel(const Image<float>& I, const PointMap& vertices, const Eigen::Vector3f& camera,
+                   float fraction)
+        : width(I.width), height(I.height) {
         igrad.assign(size_t(width) * size_t(height), invalid_point());
-        tbb::parallel_for(tbb::blocked_range<int>(1, std::max(1, height - 1), 16),
-                          [&](const tbb::blocked_range<int>& rows) {
-                              for (int v = rows.begin(); v != rows.end(); ++v) {
-                                  for (int u = 1; u + 1 < width; ++u) {
-                                      const float c = I(u, v);
-                                      const float gu = 0.5f * (I(u + 1, v) - I(u - 1, v));
-                                      const float gv = 0.5f * (I(u, v + 1) - I(u, v - 1));
-                                      igrad[size_t(v) * width + u] = {c, gu, gv};  // NaN spreads
-                                  }
-                              }
-                          });
+        const bool mask = fraction > 0 && vertices.width == width && vertices.height == height;
+        const float f2 = fraction * fraction;
+        const auto jump = [&](const Eigen::Vector3f& p, const Eigen::Vector3f& q) {
+            // False where either is empty (NaN compares false).
+            return (p - q).squaredNorm() > f2 * (p - camera).squaredNorm();
+        };
+        tbb::parallel_for(
+            tbb::blocked_range<int>(1, std::max(1, height - 1), 16),
+            [&](const tbb::blocked_range<int>& rows) {
+                for (int v = rows.begin(); v != rows.end(); ++v) {
+                    for (int u = 1; u + 1 < width; ++u) {
+                        if (mask) {
+                            const Eigen::Vector3f& p = vertices(u, v);
+                            if (jump(p, vertices(u + 1, v)) || jump(p, vertices(u, v + 1)) ||
+                                jump(vertices(u - 1, v), p) || jump(vertices(u, v - 1), p))
+                                continue;  // stays empty
+                        }
+                        const float c = I(u, v);
+                        const float gu = 0.5f * (I(u + 1, v) - I(u - 1, v));
+                        const float gv = 0.5f * (I(u, v + 1) - I(u, v - 1));
+                        igrad[size_t(v) * width + u] = {c, gu, gv};  // NaN spreads
+                    }
+                }
+            });
     }
 
     /// Bilinear (I, Iu, Iv) at continuous pixel (x, y); false where any of the 4 is empty.
@@ -434,7 +455,9 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
             const int pl = photometric_level(levels, model, l);
             if (levels[size_t(pl)].intensity && config.iterations[size_t(l)] > 0 &&
                 l <= config.color_max_level) {
-                intensity.emplace(*model.intensity);
+                intensity.emplace(*model.intensity, *model.vertices,
+                                  model.T_world_camera.translation().cast<float>(),
+                                  config.color_discontinuity);
                 break;
             }
         }

@@ -47,6 +47,12 @@ struct ProjectiveIcpConfig {
     /// at levels <= color_max_level where the source and the model have intensity images.
     float color_weight = 0.0f;
     float color_huber_delta = 0.1f;  ///< intensity units: robust weight on r_photo
+    /// No photometric rows at the model's depth discontinuities: a model pixel whose 3D distance
+    /// to its right or lower neighbour exceeds this fraction of its range from the model camera
+    /// (a jump, or a surface steeper than about 75 degrees to the ray at the 320x240 level, whose
+    /// pixels are 0.4 % of the range apart) is left out, and so is that neighbour. There the fused
+    /// colour mixes foreground and background and its gradient is not the surface's. 0: off.
+    float color_discontinuity = 0.015f;
     /// The photometric term runs at levels <= this (0: the finest only). The finest level's
     /// minimum is the answer; the coarse levels find the basin, and the term there only costs
     /// time.

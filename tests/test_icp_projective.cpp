@@ -391,6 +391,58 @@ TEST(IcpProjective, PhotometricWeightBalancesTheTermsWhateverTheIntensityUnits) 
 }
 
 // Intensity images of the wrong size are refused.
+// The fused colour of a TSDF model is least reliable at its depth discontinuities: voxels on a
+// silhouette take colour from the background seen past it. Here a textured slab floats 1 m in
+// front of a textured wall, and the model's colour on the slab's rim is the wall's (a one-pixel
+// bleed on the left and top sides only, as a past pose error would leave it). Geometry alone
+// barely fixes the slab's in-plane motion, so the colour decides it: without the
+// discontinuity mask the bled rim pulls the estimate; with it (the default) the rim is not read.
+TEST(IcpProjective, PhotometricTermDoesNotReadTheModelsDepthDiscontinuities) {
+    Scene s;
+    s.planes = {{{0, 0, -1}, -3.0}};  // wall z = 3
+    s.box = Box{Eigen::Matrix3d::Identity(), Eigen::Vector3d(0.05, 0.0, 2.0),
+                Eigen::Vector3d(0.5, 0.4, 0.01)};
+    Eigen::Isometry3d T_model = Eigen::Isometry3d::Identity(), T_source = T_model;
+    T_source.translation() = Eigen::Vector3d(0.012, -0.008, 0.0);
+    Problem p = make_problem(s, T_model, T_source);
+    // The bleed: a slab pixel whose left or upper neighbour is on the wall takes its colour.
+    const Problem clean = p;
+    const auto range = [&](int u, int v) {
+        return (p.model_vertices(u, v) - T_model.translation().cast<float>()).norm();
+    };
+    int bled = 0;
+    for (int v = 1; v < p.K.height; ++v)
+        for (int u = 1; u < p.K.width; ++u) {
+            const float r = range(u, v);
+            if (!std::isfinite(r)) continue;
+            if (range(u - 1, v) > r + 0.5f) {
+                p.model_intensity(u, v) = clean.model_intensity(u - 1, v);
+                ++bled;
+            } else if (range(u, v - 1) > r + 0.5f) {
+                p.model_intensity(u, v) = clean.model_intensity(u, v - 1);
+                ++bled;
+            }
+        }
+    ASSERT_GT(bled, 400);
+    const auto align = [](const Problem& q, float discontinuity) {
+        ProjectiveIcpConfig config;
+        config.color_weight = 5.0f;
+        config.color_discontinuity = discontinuity;
+        return align_projective(q.levels(true), q.model(true), q.T_model, config).transform;
+    };
+    const ProjectiveIcpConfig defaults;
+    EXPECT_GT(defaults.color_discontinuity, 0.0f);  // on by default
+    const double masked = translation_error(align(p, defaults.color_discontinuity), T_source);
+    const double unmasked = translation_error(align(p, 0.0f), T_source);
+    const double clean_masked =
+        translation_error(align(clean, defaults.color_discontinuity), T_source);
+    std::cout << bled << " rim pixels bled; error with the mask " << masked * 1e3 << " mm, without "
+              << unmasked * 1e3 << " mm; clean colour, masked " << clean_masked * 1e3 << " mm\n";
+    EXPECT_LT(masked, 0.5 * unmasked);
+    EXPECT_LT(masked, 1e-3);
+    EXPECT_LT(clean_masked, 1e-3);  // the mask costs the clean model nothing that matters
+}
+
 TEST(IcpProjective, PhotometricInputsMustMatchTheirMaps) {
     const Problem p = make_problem(corner_scene(), pose_a(), pose_b(), 0, 1);
     const Image<float> small(10, 10, 0.5f);
