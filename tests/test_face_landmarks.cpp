@@ -264,8 +264,10 @@ double weight_rmse(const BlendshapeRig& rig, const FaceState& truth, int seed, d
 }
 
 TEST(FaceLandmarks, LandmarksRecoverAnExpressionDepthAloneDoesNot) {
-    // A smile with the brows lowered: from depth alone browDown settles at 0.7-0.8 for its true
-    // 0.6 (and the smile low), a weight RMSE of 0.06-0.11 depending on the noise.
+    // A smile with the brows lowered. With the closest-pixel lookup, depth alone settled browDown
+    // at 0.7-0.8 for its true 0.6 (and the smile low): weight RMSE 0.085 over these seeds, 0.049
+    // with 0.5 px landmarks, 0.075 with 1.5 px. The sub-pixel lookup (the default) takes depth
+    // alone to 0.048; 0.5 px landmarks still help (0.036), 1.5 px ones no longer do here (0.053).
     const BlendshapeRig rig = default_face();
     FaceState truth;
     truth.pose = head_pose(10 * kDeg, 5 * kDeg);
@@ -288,12 +290,11 @@ TEST(FaceLandmarks, LandmarksRecoverAnExpressionDepthAloneDoesNot) {
     }
     std::printf("mean: %.4f from depth, %.4f with 0.5 px landmarks, %.4f with 1.5 px\n", depth,
                 good, noisy);
-    // Measured: 0.085 from depth, 0.049 at 0.5 px, 0.075 at 1.5 px.
-    EXPECT_GT(depth, 0.07);
-    EXPECT_LT(good, 0.06);
-    EXPECT_LT(good, 0.7 * depth);
-    EXPECT_LT(noisy, 0.08);
-    EXPECT_LT(noisy, depth);
+    // Measured: 0.048 from depth, 0.036 at 0.5 px, 0.053 at 1.5 px.
+    EXPECT_LT(depth, 0.06);
+    EXPECT_LT(good, 0.045);
+    EXPECT_LT(good, 0.85 * depth);
+    EXPECT_LT(noisy, 0.065);
 }
 
 }  // namespace

@@ -71,31 +71,40 @@ TEST(FaceTracker, RecoversWeightsAndPoseOfOneExactFrame) {
     truth.weights[index_of(rig.names, "mouthSmile_L")] = 0.4;
     truth.weights[index_of(rig.names, "eyeBlink_R")] = 0.7;
     const FaceSynthFrame f = render_face(rig, truth, camera(), exact(), 1);
-    // Priors off: the data alone decide, so the truth is the minimum.
-    FaceTrackerConfig config;
-    config.temporal_weight = 0;
-    config.sparsity_weight = 0;
-    FaceTracker tracker(rig, config);
-    FaceFrameResult r;
-    for (int n = 0; n < 3; ++n) {
-        r = tracker.track(f.depth, camera());
-        ASSERT_TRUE(r.face_found) << "frame " << n;
+    // Priors off: the data alone decide, so the truth is the minimum. With the closest pixel
+    // (the lookup the 0.02 was set for) and with the default sub-pixel lookup, which on
+    // exact depth settles the blinks about 0.027 off (its interpolated depth across the lids'
+    // crease; under noise it is the better one, SubpixelLookupFitsNoisyDepthCloser).
+    for (const bool subpixel : {false, true}) {
+        FaceTrackerConfig config;
+        config.temporal_weight = 0;
+        config.sparsity_weight = 0;
+        config.subpixel_lookup = subpixel;
+        FaceTracker tracker(rig, config);
+        FaceFrameResult r;
+        for (int n = 0; n < 3; ++n) {
+            r = tracker.track(f.depth, camera());
+            ASSERT_TRUE(r.face_found) << "frame " << n;
+        }
+        const double bound = subpixel ? 0.03 : 0.02;
+        double worst = 0;
+        for (int k = 0; k < rig.expressions(); ++k) {
+            const double e = std::fabs(r.state.weights[k] - truth.weights[k]);
+            worst = std::max(worst, e);
+            EXPECT_LT(e, bound) << rig.names[size_t(k)] << ": " << r.state.weights[k] << ", truth "
+                                << truth.weights[k] << ", sub-pixel " << subpixel;
+        }
+        const double t = translation_mm(r.state.pose, truth.pose),
+                     a = rotation_deg(r.state.pose, truth.pose);
+        EXPECT_LT(t, 0.5);
+        EXPECT_LT(a, 0.2);
+        EXPECT_LT(r.rmse_mm, 0.2);
+        EXPECT_GT(r.matches, 500u);
+        std::printf(
+            "one exact frame, %s: worst weight error %.4f, pose %.3f mm / %.3f deg, RMSE %.3f "
+            "mm\n",
+            subpixel ? "sub-pixel lookup" : "closest pixel", worst, t, a, r.rmse_mm);
     }
-    double worst = 0;
-    for (int k = 0; k < rig.expressions(); ++k) {
-        const double e = std::fabs(r.state.weights[k] - truth.weights[k]);
-        worst = std::max(worst, e);
-        EXPECT_LT(e, 0.02) << rig.names[size_t(k)] << ": " << r.state.weights[k] << ", truth "
-                           << truth.weights[k];
-    }
-    const double t = translation_mm(r.state.pose, truth.pose),
-                 a = rotation_deg(r.state.pose, truth.pose);
-    EXPECT_LT(t, 0.5);
-    EXPECT_LT(a, 0.2);
-    EXPECT_LT(r.rmse_mm, 0.2);
-    EXPECT_GT(r.matches, 500u);
-    std::printf("one exact frame: worst weight error %.4f, pose %.3f mm / %.3f deg, RMSE %.3f mm\n",
-                worst, t, a, r.rmse_mm);
 }
 
 TEST(FaceTracker, RigidPoseOfANeutralFace) {
@@ -104,18 +113,23 @@ TEST(FaceTracker, RigidPoseOfANeutralFace) {
     truth.pose = head_pose(-12 * kDeg, 8 * kDeg, 0.7, Eigen::Vector3d(0.02, -0.01, 0));
     truth.weights = Eigen::VectorXd::Zero(rig.expressions());
     truth.identity = Eigen::VectorXd::Zero(rig.identities());
-    // Exact depth: within 0.1 mm.
-    {
+    // Exact depth: within 0.1 mm. The weights stay near 0: within 0.03 with the closest pixel,
+    // 0.04 with the default sub-pixel lookup (the blinks, as in the test above).
+    for (const bool subpixel : {false, true}) {
         const FaceSynthFrame f = render_face(rig, truth, camera(), exact(), 1);
-        FaceTracker tracker(rig);
+        FaceTrackerConfig config;
+        config.subpixel_lookup = subpixel;
+        FaceTracker tracker(rig, config);
         const FaceFrameResult r = tracker.track(f.depth, camera());
         ASSERT_TRUE(r.face_found);
         const double t = translation_mm(r.state.pose, truth.pose),
                      a = rotation_deg(r.state.pose, truth.pose);
         EXPECT_LT(t, 0.1);
         EXPECT_LT(a, 0.05);
-        EXPECT_LT(r.state.weights.maxCoeff(), 0.03) << r.state.weights.transpose();
-        std::printf("neutral, exact depth: pose %.4f mm / %.4f deg, max weight %.4f\n", t, a,
+        EXPECT_LT(r.state.weights.maxCoeff(), subpixel ? 0.04 : 0.03)
+            << r.state.weights.transpose();
+        std::printf("neutral, exact depth, %s: pose %.4f mm / %.4f deg, max weight %.4f\n",
+                    subpixel ? "sub-pixel lookup" : "closest pixel", t, a,
                     r.state.weights.maxCoeff());
     }
     // The rigid step alone (no joint iterations): within 0.1 mm too.
@@ -389,6 +403,79 @@ TEST(FaceTracker, CalibrationRecoversThePersonsScale) {
 }
 
 // ---------------------------------------------------------------------------------------------
+TEST(FaceTracker, SubpixelLookupFitsNoisyDepthCloser) {
+    // One expression held over 10 frames of fresh sensor noise. The nearest of the 3x3 pixels
+    // around a model point's projection is, under noise, the one whose noise happens to bring
+    // it closest: the residuals shrink towards 0 and the fit follows the noise. The depth
+    // interpolated at the sub-pixel projection is not chosen by its noise.
+    const BlendshapeRig rig = default_face();
+    FaceState truth;
+    truth.pose = head_pose(10 * kDeg);
+    truth.weights = Eigen::VectorXd::Zero(rig.expressions());
+    truth.identity = Eigen::VectorXd::Zero(rig.identities());
+    truth.weights[index_of(rig.names, "jawOpen")] = 0.4;
+    truth.weights[index_of(rig.names, "mouthSmile_R")] = 0.5;
+    truth.weights[index_of(rig.names, "browUp_L")] = 0.6;
+    const datasets::NoiseConfig noise;
+    auto fit = [&](bool subpixel) {
+        FaceTrackerConfig config;
+        config.subpixel_lookup = subpixel;
+        FaceTracker tracker(rig, config);
+        double w = 0, v = 0;
+        for (int n = 0; n < 10; ++n) {
+            const FaceSynthFrame f = render_face(rig, truth, camera(), noise, uint64_t(100 + n));
+            const FaceFrameResult r = tracker.track(f.depth, camera());
+            EXPECT_TRUE(r.face_found);
+            if (n < 2) continue;
+            w += std::sqrt((r.state.weights - truth.weights).squaredNorm() / rig.expressions());
+            v += face_vertex_error_mm(rig, r.state, truth);
+        }
+        return std::pair<double, double>{w / 8, v / 8};
+    };
+    const auto a = fit(false), b = fit(true);
+    std::printf(
+        "noisy frames of one expression: weight RMSE %.4f -> %.4f, face vertex error %.3f -> "
+        "%.3f mm (nearest pixel -> sub-pixel)\n",
+        a.first, b.first, a.second, b.second);
+    EXPECT_LT(b.first, a.first);
+    EXPECT_LT(b.second, a.second);
+    EXPECT_LT(b.first, 0.06);
+}
+
+TEST(FaceTracker, VelocityPriorFollowsARampWithoutLag) {
+    // A smile rising steadily (0.05 a frame) on exact depth: the temporal prior about the last
+    // weights holds each frame back, the prior about the last weights plus their velocity does
+    // not.
+    const BlendshapeRig rig = default_face();
+    const int smile = index_of(rig.names, "mouthSmile_L");
+    auto lag = [&](double velocity) {
+        FaceTrackerConfig config;
+        config.temporal_weight = 10;  // heavy, so that the lag is well above the fit's noise
+        config.temporal_velocity = velocity;
+        FaceTracker tracker(rig, config);
+        double sum = 0;
+        for (int n = 0; n < 14; ++n) {
+            FaceState truth;
+            truth.pose = head_pose(5 * kDeg);
+            truth.weights = Eigen::VectorXd::Zero(rig.expressions());
+            truth.identity = Eigen::VectorXd::Zero(rig.identities());
+            truth.weights[smile] = 0.05 * n;
+            const FaceSynthFrame f = render_face(rig, truth, camera(), exact(), 1);
+            const FaceFrameResult r = tracker.track(f.depth, camera());
+            EXPECT_TRUE(r.face_found);
+            if (n >= 6) sum += truth.weights[smile] - r.state.weights[smile];
+        }
+        return sum / 8;
+    };
+    const double held = lag(0), predicted = lag(1);
+    std::printf(
+        "smile ramp, mean lag of the weight: %.4f about the last weights, %.4f with "
+        "their velocity\n",
+        held, predicted);
+    EXPECT_GT(held, 0.01);
+    EXPECT_LT(std::fabs(predicted), 0.5 * held);
+}
+
 TEST(FaceTracker, IctFaceOneFrame) {
     const std::string dir = std::string(VSCAN_SHARED_DATA) + "/ict_facekit";
     if (!std::filesystem::exists(dir + "/generic_neutral_mesh.obj"))

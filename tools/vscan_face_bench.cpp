@@ -20,7 +20,7 @@ namespace {
 struct FaceBenchArgs {
     std::string model = "../shared/data/ict_facekit";
     double model_scale = 0.01;
-    int frames = 90, sequences = 2, calibrate = 0;
+    int frames = 90, sequences = 2, calibrate = 0, first_seed = 1;
     double subject_scale = 1.0;
     bool noise = true, unknown_identity = false, landmarks = true;
     face::LandmarkSynthConfig landmark;
@@ -45,7 +45,11 @@ Command add_face_bench_command(CLI::App& app) {
     c->add_option("--frames", a->frames, "Frames per sequence")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
-    c->add_option("--sequences", a->sequences, "Sequences (seeds 1..N)")
+    c->add_option("--sequences", a->sequences, "Sequences (seeds --first-seed, +1, ...)")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    c->add_option("--first-seed", a->first_seed,
+                  "Seed of the first sequence (the others follow; their identities too)")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
     c->add_flag("--unknown-identity", a->unknown_identity,
@@ -74,13 +78,36 @@ Command add_face_bench_command(CLI::App& app) {
         ->check(CLI::NonNegativeNumber);
     c->add_flag("!--no-noise", a->noise, "Exact depth");
     c->add_option("--max-points", a->tracker.max_points)->capture_default_str();
+    c->add_option("--subpixel", a->tracker.subpixel_lookup,
+                  "Depth matches interpolated at the sub-pixel projection (0 or 1)")
+        ->capture_default_str();
     c->add_option("--rigid-iterations", a->tracker.rigid_iterations)->capture_default_str();
     c->add_option("--full-iterations", a->tracker.full_iterations)->capture_default_str();
     c->add_option("--sparsity", a->tracker.sparsity_weight)->capture_default_str();
+    c->add_option("--ridge", a->tracker.ridge_weight,
+                  "Gaussian prior about 0 on the weights (relative; 0: off)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--debias-iterations", a->tracker.debias_iterations,
+                  "Iterations refitting the active expressions with the l1 prior lightened")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    c->add_option("--debias-sparsity", a->tracker.debias_sparsity,
+                  "The l1 prior's share while debiasing")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_option("--kernel", a->tracker.kernel_scale, "Tukey scale, metres")
         ->capture_default_str();
     c->add_option("--normal-angle", a->tracker.max_normal_angle_deg)->capture_default_str();
     c->add_option("--temporal", a->tracker.temporal_weight)->capture_default_str();
+    c->add_option("--temporal-velocity", a->tracker.temporal_velocity,
+                  "Share of the weights' velocity in the temporal prior's mean (0: the last "
+                  "weights)")
+        ->capture_default_str();
+    c->add_option("--temporal-velocity-memory", a->tracker.temporal_velocity_memory,
+                  "Running-mean factor of that velocity (0: the last change alone)")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 1.0));
     c->add_flag("!--no-landmarks", a->landmarks, "Track from depth alone (no 2D landmarks)");
     c->add_option("--landmark-noise", a->landmark.noise_px,
                   "Gaussian noise of the rendered 2D landmarks, pixels per axis")
@@ -152,6 +179,12 @@ Command add_face_bench_command(CLI::App& app) {
             out["sequences"] = nlohmann::json::array();
             double all_w = 0, all_v = 0, all_t = 0, all_r = 0, all_ms = 0;
             Eigen::VectorXd per_expression = Eigen::VectorXd::Zero(rig.expressions());
+            // Per expression: signed error (bias), squared error and count where the truth is 0
+            // and where it is not.
+            const int E = rig.expressions();
+            Eigen::VectorXd bias = Eigen::VectorXd::Zero(E), zero2 = bias, zeron = bias,
+                            active2 = bias, activen = bias;
+            double lag2 = 0;  // squared error of the previous frame's truth (what lag would cost)
             int all_n = 0;
             std::vector<int> face = rig.face_vertices;
             if (face.empty())
@@ -159,11 +192,11 @@ Command add_face_bench_command(CLI::App& app) {
             for (int s = 0; s < a->sequences; ++s) {
                 FaceSynthConfig sc;
                 sc.frames = a->frames;
-                sc.seed = uint32_t(1 + s);
+                sc.seed = uint32_t(a->first_seed + s);
                 sc.noise.enabled = a->noise;
                 sc.scale = a->subject_scale;
                 if (a->unknown_identity && rig.identities() > 0) {
-                    std::mt19937 rng(100 + s);
+                    std::mt19937 rng(uint32_t(99 + a->first_seed + s));
                     std::normal_distribution<double> g(0, 1);
                     sc.identity = Eigen::VectorXd(rig.identities());
                     for (int j = 0; j < rig.identities(); ++j)
@@ -173,6 +206,7 @@ Command add_face_bench_command(CLI::App& app) {
                 FaceTracker tracker(rig, a->tracker);
                 if (a->calibrate > 0) tracker.set_calibrating(true);
                 double w2 = 0, vsum = 0, tsum = 0, rsum = 0, ms = 0, rm = 0;
+                nlohmann::json fitted = nlohmann::json::array(), true_w = nlohmann::json::array();
                 size_t wn = 0;
                 for (int n = 0; n < a->frames; ++n) {
                     if (a->calibrate > 0 && n == a->calibrate) tracker.set_calibrating(false);
@@ -185,10 +219,23 @@ Command add_face_bench_command(CLI::App& app) {
                     ms += r.ms;
                     rm += r.rmse_mm;
                     const FaceState& g = truth[size_t(n)];
+                    fitted.push_back(std::vector<double>(
+                        r.state.weights.data(), r.state.weights.data() + r.state.weights.size()));
+                    true_w.push_back(
+                        std::vector<double>(g.weights.data(), g.weights.data() + g.weights.size()));
                     for (int k = 0; k < rig.expressions(); ++k, ++wn) {
                         const double d = r.state.weights[k] - g.weights[k];
                         w2 += d * d;
                         per_expression[k] += d * d;
+                        bias[k] += d;
+                        if (g.weights[k] > 0)
+                            active2[k] += d * d, activen[k] += 1;
+                        else
+                            zero2[k] += d * d, zeron[k] += 1;
+                        if (n > 0) {
+                            const double l = truth[size_t(n - 1)].weights[k] - g.weights[k];
+                            lag2 += l * l;
+                        }
                     }
                     const auto est = rig.shape(r.state.weights, r.state.identity);
                     const auto gt = rig.shape(g.weights, g.identity);
@@ -215,7 +262,9 @@ Command add_face_bench_command(CLI::App& app) {
                                             {"pose_error_deg", rsum / n},
                                             {"data_rmse_mm", rm / n},
                                             {"fps", 1e3 * n / ms},
-                                            {"scale", tracker.scale()}});
+                                            {"scale", tracker.scale()},
+                                            {"weights", fitted},
+                                            {"true_weights", true_w}});
                 all_w += wr * wr * n;
                 all_v += vsum;
                 all_t += tsum;
@@ -234,6 +283,35 @@ Command add_face_bench_command(CLI::App& app) {
             for (int k = 0; k < rig.expressions(); ++k)
                 out["expression_weight_rmse"][rig.names[size_t(k)]] =
                     std::sqrt(per_expression[k] / n);
+            out["one_frame_lag_weight_rmse"] = std::sqrt(lag2 / (n * E));
+            // The expressions' observability on the face area: RMS displacement (mm) of the
+            // expression at weight 1, and the most collinear other expression (cosine).
+            std::vector<double> norm2(size_t(E), 0);
+            for (int k = 0; k < E; ++k)
+                for (int i : face)
+                    norm2[size_t(k)] += rig.deltas[size_t(k)][size_t(i)].squaredNorm();
+            for (int k = 0; k < E; ++k) {
+                double best = 0;
+                int partner = -1;
+                for (int j = 0; j < E; ++j) {
+                    if (j == k) continue;
+                    double dot = 0;
+                    for (int i : face)
+                        dot +=
+                            rig.deltas[size_t(k)][size_t(i)].dot(rig.deltas[size_t(j)][size_t(i)]);
+                    const double c = dot / std::sqrt(norm2[size_t(k)] * norm2[size_t(j)] + 1e-30);
+                    if (std::abs(c) > std::abs(best)) best = c, partner = j;
+                }
+                auto& x = out["expression"][rig.names[size_t(k)]];
+                x["rmse"] = std::sqrt(per_expression[k] / n);
+                x["bias"] = bias[k] / n;
+                x["rmse_truth_zero"] = std::sqrt(zero2[k] / std::max(1.0, zeron[k]));
+                x["rmse_truth_active"] = std::sqrt(active2[k] / std::max(1.0, activen[k]));
+                x["active_share"] = activen[k] / n;
+                x["rms_displacement_mm"] = 1e3 * std::sqrt(norm2[size_t(k)] / double(face.size()));
+                x["collinear_with"] = partner >= 0 ? rig.names[size_t(partner)] : "";
+                x["cosine"] = best;
+            }
             out["face_vertex_error_mm"] = all_v / n;
             out["pose_error_mm"] = all_t / n;
             out["pose_error_deg"] = all_r / n;

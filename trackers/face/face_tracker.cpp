@@ -42,6 +42,77 @@ std::vector<int> thinned_face(const BlendshapeRig& rig, int max_points) {
     return out;
 }
 
+/// Projective lookup at the model point's sub-pixel projection: the depth interpolated
+/// bilinearly between the four pixels around it and put on the model point's ray, with their
+/// normals interpolated, when all four are valid and within `max_step` of each other in depth;
+/// else the pixel the point projects into, and where that has no depth, the closest valid pixel
+/// of the 3x3 window (`nearest`, as icp::ProjectiveSearch).
+/// Why: the closest of nine noisy pixels is the one whose noise happens to bring it nearest the
+/// model point. Its residuals shrink towards 0 and the fit follows the noise. Interpolated
+/// depth is not chosen by its noise, and averages four pixels' noise. Measured (docs/FACE.md):
+/// ICT, 3 sequences, weight RMSE 0.098 -> 0.077 (with the velocity prior). On exact depth it is
+/// no better than the closest pixel: 0.027 against 0.019 worst weight on the built-in face.
+class SubpixelProjectiveSearch final : public icp::CorrespondenceSearch {
+  public:
+    SubpixelProjectiveSearch(const PointMap& points, const PointMap& normals, const Intrinsics& K,
+                             float max_step, const icp::ProjectiveSearch& nearest)
+        : points_(points), normals_(normals), K_(K), max_step_(max_step), nearest_(&nearest) {}
+    // The max_step gate (1 cm) keeps the interpolation off depth edges (a nose's or chin's
+    // silhouette); 2 mm, inside the noise, left most matches on the fallback: weight RMSE
+    // 0.04 -> 0.08 in FaceTracker.SubpixelLookupFitsNoisyDepthCloser (built-in face).
+    [[nodiscard]] bool has_normals() const override { return true; }
+    [[nodiscard]] bool find(const Eigen::Vector3f& query, float max_distance_sq,
+                            icp::Match& match) const override {
+        float u, v;
+        if (!K_.project(query, u, v)) return false;
+        const int x0 = int(std::floor(u)), y0 = int(std::floor(v));
+        const float a = u - float(x0), b = v - float(y0);
+        bool ok = points_.inside(x0, y0) && points_.inside(x0 + 1, y0 + 1);
+        Eigen::Vector3f p = Eigen::Vector3f::Zero(), n = Eigen::Vector3f::Zero();
+        float zmin = INFINITY, zmax = -INFINITY;
+        for (int k = 0; k < 4 && ok; ++k) {
+            const int x = x0 + (k & 1), y = y0 + (k >> 1);
+            const Eigen::Vector3f& q = points_(x, y);
+            const Eigen::Vector3f& m = normals_(x, y);
+            if (!valid(q) || !valid(m)) {
+                ok = false;
+                break;
+            }
+            const float w = ((k & 1) ? a : 1 - a) * ((k >> 1) ? b : 1 - b);
+            p += w * q, n += w * m;
+            zmin = std::min(zmin, q.z()), zmax = std::max(zmax, q.z());
+        }
+        if (!ok || zmax - zmin > max_step_ || !(n.norm() > 0)) {
+            const int cu = int(std::lround(u)), cv = int(std::lround(v));
+            if (!points_.inside(cu, cv) || !valid(points_(cu, cv)) || !valid(normals_(cu, cv)))
+                return nearest_->find(query, max_distance_sq, match);
+            const float d2 = (points_(cu, cv) - query).squaredNorm();
+            if (d2 > max_distance_sq) return false;
+            match.point = points_(cu, cv);
+            match.normal = normals_(cu, cv);
+            match.distance_sq = d2;
+            match.index = cv * points_.width + cu;
+            return true;
+        }
+        // On the ray: the depth interpolated, not the points (a chord of the surface).
+        p = K_.backproject(u, v, p.z());
+        const float d2 = (p - query).squaredNorm();
+        if (d2 > max_distance_sq) return false;
+        match.point = p;
+        match.normal = n.normalized();
+        match.distance_sq = d2;
+        match.index = int(std::lround(v)) * points_.width + int(std::lround(u));
+        return true;
+    }
+
+  private:
+    const PointMap& points_;
+    const PointMap& normals_;
+    Intrinsics K_;
+    float max_step_;
+    const icp::ProjectiveSearch* nearest_;
+};
+
 }  // namespace
 
 FaceTracker::FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& config)
@@ -126,7 +197,11 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
                                                float(config_.photometric_kernel)};
     const double photometric_variance_ratio =
         config_.photometric_weight * (1.5e-3 / 0.02) * (1.5e-3 / 0.02);
-    const icp::ProjectiveSearch search(points, normals, K, 1);
+    const icp::ProjectiveSearch nearest(points, normals, K, 1);
+    const SubpixelProjectiveSearch subpixel(points, normals, K, 0.01f, nearest);
+    const icp::CorrespondenceSearch& search =
+        config_.subpixel_lookup ? static_cast<const icp::CorrespondenceSearch&>(subpixel)
+                                : static_cast<const icp::CorrespondenceSearch&>(nearest);
     icp::DataTermConfig dc;
     dc.plane_weight = 1.0;
     dc.point_weight = 0.0;
@@ -180,10 +255,20 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     // as (0.035 mm)^2 per unit of total weight: light, since an expression with a small support
     // (a blink) moves few vertices and a heavier prior holds it back (measured on the built-in
     // face: weight RMSE 0.27 at 30x these, 0.076 here, 0.117 without either).
-    icp::GaussianPrior smooth(ex, previous_.weights,
-                              Eigen::MatrixXd::Identity(int(ex.size()), int(ex.size())),
-                              temporal ? config_.temporal_weight * 6e-8 : 0.0, "temporal");
+    icp::GaussianPrior smooth(
+        ex, predicted_.size() == previous_.weights.size() ? predicted_ : previous_.weights,
+        Eigen::MatrixXd::Identity(int(ex.size()), int(ex.size())),
+        temporal ? config_.temporal_weight * 6e-8 : 0.0, "temporal");
     icp::L1Prior sparse(ex, config_.sparsity_weight * 1.2e-9, "sparsity");
+    // Elastic net: a Gaussian about 0 on the weights as well. Two nearly collinear expressions
+    // (ICT's cheekRaiser and cheekSquint, cosine 0.93 on the face) cost the l1 prior the same
+    // for any split of their sum; the Gaussian splits it evenly where the data cannot tell.
+    // Weight 1: a standard deviation of 0.25 (about the spread of a weight over a sequence)
+    // against the depth term's N matches of 1.5 mm noise, (1.5 mm)^2 / (N 0.25^2).
+    icp::GaussianPrior ridge(
+        ex, Eigen::VectorXd::Zero(int(ex.size())),
+        Eigen::MatrixXd::Identity(int(ex.size()), int(ex.size())),
+        config_.ridge_weight * (1.5e-3 * 1.5e-3) / (double(data_points_) * 0.25 * 0.25), "ridge");
     icp::DampingTerm damping(config_.damping * 1e-9);
     // Identity shapes are PCA components at +1 standard deviation: a unit Gaussian on them, a
     // standard deviation costing as a (0.1 mm)^2 mean residual.
@@ -194,6 +279,7 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
                                       1e-8, "identity_prior");
     std::vector<icp::Term*> terms = {&data, &sparse, &damping};
     if (temporal) terms.push_back(&smooth);
+    if (config_.ridge_weight > 0) terms.push_back(&ridge);
     // The identity is free while calibrating, once a first frame has locked the pose.
     if (free_identity && !id.empty()) terms.push_back(&identity_prior);
     // The scale: a Gaussian about 1, a standard deviation (scale_sigma) costing as the
@@ -226,6 +312,19 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
             r.iterations += icp::minimise(model_, terms, sc).iterations;
             model_.set_frozen(false, !free_identity, !(free_identity && config_.calibrate_scale));
         }
+    }
+    // Debiasing: the l1 prior selected which expressions are active (the others sit at 0);
+    // the active ones are fitted again with the prior lightened, so that it no longer shrinks
+    // them.
+    if (config_.debias_iterations > 0 && !ex.empty()) {
+        std::vector<char> pinned(ex.size(), 0);
+        const Eigen::VectorXd x = model_.value();
+        for (size_t k = 0; k < ex.size(); ++k) pinned[k] = x[ex[k]] <= 1e-9;
+        model_.set_pinned_expressions(pinned);
+        sparse.set_weight(config_.sparsity_weight * 1.2e-9 * config_.debias_sparsity);
+        sc.max_iterations = config_.debias_iterations;
+        r.iterations += icp::minimise(model_, terms, sc).iterations;
+        model_.set_pinned_expressions({});
     }
     const icp::TermReport tr = data.report(model_);
     r.rmse_mm = 1e3 * tr.rmse;
@@ -384,7 +483,12 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         start.pose.translation() = anchor - start.pose.linear() * tip;
         start.weights = Eigen::VectorXd::Zero(rig_->expressions());
     }
+    predicted_ = previous_.weights;
+    if (have_previous_ && velocity_.size() == predicted_.size() && config_.temporal_velocity != 0)
+        predicted_ =
+            (previous_.weights + config_.temporal_velocity * velocity_).cwiseMax(0.0).cwiseMin(1.0);
     if (have_previous_) {
+        start.weights = predicted_;
         r = solve(points, normals, K, start, true, 1, landmarks, photometric);
     } else {
         // First frame (or after the face was lost): a few head turns, longer iterations; the
@@ -420,6 +524,14 @@ FaceFrameResult FaceTracker::track(const DepthImage& depth, const Intrinsics& K,
         }
     }
     if (r.face_found) {
+        // The weights' velocity, a running mean (from the second tracked frame on).
+        const double beta = std::clamp(config_.temporal_velocity_memory, 0.0, 1.0);
+        if (have_previous_ && !r.reinitialised && velocity_.size() == r.state.weights.size())
+            velocity_ = beta * velocity_ + (1 - beta) * (r.state.weights - previous_.weights);
+        else if (have_previous_ && !r.reinitialised)
+            velocity_ = r.state.weights - previous_.weights;
+        else
+            velocity_.resize(0);
         // Only frames whose identity was fitted count (not the first, which holds it).
         if (calibrating_ && r.identity_fitted) identity_samples_.push_back(r.state);
         previous_ = r.state;

@@ -32,11 +32,24 @@ struct FaceTrackerConfig {
     int max_points = 1500;  ///< model vertices in the data term (spread over the face)
     int rigid_iterations = 4;
     int full_iterations = 6;
-    double max_distance = 0.02;        ///< correspondence gate, metres
+    double max_distance = 0.02;  ///< correspondence gate, metres
+    /// Depth-term matches interpolated at the model point's sub-pixel projection (else the
+    /// nearest pixel of its 3x3 window).
+    bool subpixel_lookup = true;
     double kernel_scale = 0.004;       ///< Tukey scale on the point-to-plane residual, metres
     double max_normal_angle_deg = 60;  ///< model and data normals further apart: no match
     double temporal_weight = 1;        ///< relative (see face_tracker.cpp)
+    /// The temporal prior's mean: the last weights plus this share of their velocity (a running
+    /// mean of the frame-to-frame change over about 1 / (1 - temporal_velocity_memory) frames);
+    /// 0: the last weights.
+    double temporal_velocity = 1;
+    double temporal_velocity_memory = 0.5;
     double sparsity_weight = 1;
+    double ridge_weight = 0;  ///< a Gaussian about 0 on the weights (see face_tracker.cpp)
+    /// After the joint stage, this many iterations more with the expressions at 0 held there
+    /// and the l1 prior at debias_sparsity x its weight (0: none).
+    int debias_iterations = 0;
+    double debias_sparsity = 0;
     double damping = 1;
     double fail_ratio = 3.0;  ///< RMSE over this x the recent median re-initialises
     /// 0: pose and weights solved jointly in the joint stage; N > 0: alternated instead, N
@@ -117,6 +130,8 @@ class FaceTracker {
     std::vector<size_t> landmark_points_;  // per rig landmark, its model point
     bool have_previous_ = false, calibrating_ = false;
     FaceState previous_;
+    Eigen::VectorXd velocity_;                 // the weights' running frame-to-frame change
+    Eigen::VectorXd predicted_;                // the temporal prior's mean for this frame
     std::vector<FaceState> identity_samples_;  // the calibration frames' fits
     std::vector<double> recent_rmse_;
     int reinitialisations_ = 0;
