@@ -59,6 +59,23 @@ inline void add_nonrigid_options(CLI::App* c, deform::NonRigidConfig& n) {
                   "Matches whose normals differ by more (degrees) are dropped")
         ->capture_default_str()
         ->check(CLI::Range(0.0, 180.0));
+    c->add_option("--max-normal-angle-reverse", n.max_normal_angle_reverse_deg,
+                  "Target-to-model matches whose normals differ by more (degrees) are dropped")
+        ->capture_default_str()
+        ->check(CLI::Range(0.0, 180.0));
+    c->add_option("--normal-rings", n.normal_rings,
+                  "Rings over which a mesh target's unit face normals are summed (0: its vertex "
+                  "and face normals)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 100));
+    c->add_option("--search-vertices", n.search_vertices,
+                  "On a mesh target: closest points on the triangles around this many nearest "
+                  "vertices (0: on all triangles, exact)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 16));
+    c->add_flag("--drop-border", n.drop_border,
+                "On a point-cloud target: drop matches on its border points (a depth view's "
+                "silhouette)");
     c->add_flag("!--closest-vertex", n.closest_on_faces,
                 "Match to the target's closest vertex instead of the closest point on its faces");
 }

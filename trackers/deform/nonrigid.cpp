@@ -10,6 +10,7 @@
 #include "icp/terms.hpp"
 #include "raycast/mesh_correspondence.hpp"
 #include "raycast/mesh_raycast.hpp"
+#include "trackers/deform/robust_terms.hpp"
 
 namespace vscan::deform {
 namespace {
@@ -151,11 +152,31 @@ NonRigidResult NonRigidRegistration::register_to(const Target& target,
     // The target search: closest points on the triangles of a mesh, else of the points.
     std::unique_ptr<raycast::MeshScene> scene;
     std::unique_ptr<icp::CorrespondenceSearch> search;
-    if (config_.closest_on_faces && target.mesh && target.mesh->n_faces() > 0) {
+    const bool faces = config_.closest_on_faces && target.mesh && target.mesh->n_faces() > 0;
+    if (faces && config_.search_vertices > 0) {
+        search = std::make_unique<LocalMeshSearch>(*target.mesh, config_.search_vertices);
+    } else if (faces) {
         scene = std::make_unique<raycast::MeshScene>(*target.mesh);
         search = std::make_unique<raycast::MeshCorrespondence>(*scene);
     } else {
         search = std::make_unique<icp::KdTreeSearch>(target.cloud);
+    }
+
+    // A mesh target's normals smoothed over a few rings (robust_terms.hpp): the plane of the
+    // source-to-target matches and the normal test of both directions.
+    icp::PointCloud data_cloud = target.cloud;
+    std::unique_ptr<NormalOverrideSearch> smoothed;
+    const icp::CorrespondenceSearch* match_search = search.get();
+    if (config_.normal_rings > 0 && target.mesh && target.mesh->n_faces() > 0 &&
+        target.mesh->n_vertices() == target.cloud.size()) {
+        std::vector<Eigen::Vector3f> normals = smoothed_normals(*target.mesh, config_.normal_rings);
+        if (!data_cloud.has_normals()) data_cloud.normals.assign(data_cloud.size(), {0, 0, 1});
+        for (size_t i = 0; i < normals.size(); ++i)
+            if (normals[i].allFinite()) data_cloud.normals[i] = normals[i];
+        smoothed = std::make_unique<NormalOverrideSearch>(
+            *search, faces ? face_vertices(*target.mesh) : std::vector<Eigen::Vector3i>{},
+            data_cloud.normals);
+        match_search = smoothed.get();
     }
 
     const double D = diagonal_;
@@ -166,14 +187,20 @@ NonRigidResult NonRigidRegistration::register_to(const Target& target,
     data.max_normal_angle_deg = config_.max_normal_angle_deg;
     data.max_distance = float(config_.max_distance_start * D);
     data.kernel.scale = float(config_.kernel_scale_start * D);
-    icp::PointToTargetTerm data_term(*search, data, 1.0 / double(nv));
+    // A cloud target's border points (a depth view's silhouette): a vertex whose closest point
+    // is one has no data of its own (the part the view does not show), not a match there.
+    std::vector<char> border;
+    if (config_.drop_border && !(target.mesh && target.mesh->n_faces() > 0))
+        border = border_points(target.cloud);
+    ModelToTargetTerm data_term(*match_search, data, 1.0 / double(nv), smoothed.get(),
+                                std::move(border));
     GraphSmoothnessTerm smooth(model, 0.0);
     std::vector<icp::LandmarkTerm::Pair> pairs;
     for (const auto& l : landmarks) pairs.push_back({size_t(l.source_vertex), l.target});
     icp::LandmarkTerm landmark_term(
         pairs, pairs.empty() ? 0.0 : config_.landmark_weight / double(pairs.size()));
-    icp::TargetToModelTerm reverse_term(target.cloud, data,
-                                        config_.symmetric_weight / double(target.cloud.size()));
+    TargetToVerticesTerm reverse_term(data_cloud, data,
+                                      config_.symmetric_weight / double(data_cloud.size()));
     std::vector<icp::Term*> terms = {&data_term, &smooth};
     if (!pairs.empty()) terms.push_back(&landmark_term);
     if (config_.symmetric_weight > 0) terms.push_back(&reverse_term);
@@ -198,6 +225,8 @@ NonRigidResult NonRigidRegistration::register_to(const Target& target,
         data_term.config().kernel.scale =
             float(geometric(config_.kernel_scale_start, config_.kernel_scale_end, s, stages) * D);
         reverse_term.config() = data_term.config();
+        if (smoothed)
+            reverse_term.config().max_normal_angle_deg = config_.max_normal_angle_reverse_deg;
         icp::SolverConfig solver;
         solver.solver = icp::SolverType::LevenbergMarquardt;
         solver.max_iterations = config_.iterations;

@@ -58,6 +58,21 @@ struct NonRigidConfig {
     double kernel_scale_start = 0.02, kernel_scale_end = 0.005;
     double max_distance_start = 0.1, max_distance_end = 0.03;
     double max_normal_angle_deg = 60.0;
+    /// The normal test of the target-to-model term (E_sym) on a mesh target with smoothed
+    /// normals (normal_rings > 0), degrees: the target point's smoothed normal against the
+    /// deformed vertex's, only to keep a point from pulling the far side of a thin part (a
+    /// half-space test at 90). Elsewhere (a cloud's own normals) E_sym tests as E_data does.
+    double max_normal_angle_reverse_deg = 90.0;
+    /// A mesh target's normals (the plane of E_data, and both normal tests) from its unit face
+    /// normals summed over this many rings (robust_terms.hpp: smoothed_normals); 0: its
+    /// area-weighted vertex normals and each match's face normal, as before.
+    int normal_rings = 2;
+    /// On a mesh target: closest points on the triangles around this many nearest target
+    /// vertices (LocalMeshSearch); 0: on all its triangles (Embree, exact).
+    int search_vertices = 1;
+    /// On a point-cloud target: drop source-to-target matches on the cloud's border points
+    /// (robust_terms.hpp: border_points). Off: measured mixed (docs/DEFORM.md).
+    bool drop_border = false;
     /// Match to the closest point on the target mesh's triangles (exact); false: to its closest
     /// vertex (a k-d tree), which a target with outliers or noise (spiky triangles) prefers.
     bool closest_on_faces = true;
