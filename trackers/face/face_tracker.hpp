@@ -36,7 +36,7 @@ struct FaceTrackerConfig {
     /// Depth-term matches interpolated at the model point's sub-pixel projection (else the
     /// nearest pixel of its 3x3 window).
     bool subpixel_lookup = true;
-    double kernel_scale = 0.004;       ///< Tukey scale on the point-to-plane residual, metres
+    double kernel_scale = 0.003;       ///< Tukey scale on the point-to-plane residual, metres
     double max_normal_angle_deg = 60;  ///< model and data normals further apart: no match
     double temporal_weight = 1;        ///< relative (see face_tracker.cpp)
     /// The temporal prior's mean: the last weights plus this share of their velocity (a running
