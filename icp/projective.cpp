@@ -132,10 +132,13 @@ using Accumulator = RowAccumulator<6, kChunk>;
 /// The two terms' normal equations, kept apart so that their balance can be set from their
 /// own residuals once the pass is done (see align_projective).
 struct Systems {
-    LinearSystem6 geometric, photometric;
+    LinearSystem6 geometric;
+    LinearSystem6 photometric;  ///< against the model's colour
+    LinearSystem6 frame;        ///< against the previous frame's intensity
     Systems& operator+=(const Systems& o) {
         geometric += o.geometric;
         photometric += o.photometric;
+        frame += o.frame;
         return *this;
     }
 };
@@ -308,7 +311,8 @@ VSCAN_SIMD_CLONES void photometric_rows(const Association& a, int m, const Block
 /// A and C are plain loops over arrays that the compiler vectorises. With `intensity`, the
 /// photometric rows of the geometric inliers follow; without `geometric`, only they are added.
 void accumulate_row(const Association& a, const SourceLevel& source, const ProjectiveModel& model,
-                    const IntensityModel* intensity, bool geometric, int row, Systems& systems) {
+                    const IntensityModel* intensity, const IntensityModel* previous, bool geometric,
+                    int row, Systems& systems) {
     const float* vertices = source.vertices->row(row)->data();
     const float* normals = source.normals ? source.normals->row(row)->data() : nullptr;
     const Eigen::Vector3f* model_vertices = model.vertices->data.data();
@@ -349,13 +353,17 @@ void accumulate_row(const Association& a, const SourceLevel& source, const Proje
         for (int k = 0; k < m; ++k) inliers += b.inlier[k];
         const double sum_r2 = Eigen::Map<const Eigen::VectorXf>(b.r, m).squaredNorm();
         if (geometric) acc.commit(m, size_t(inliers), sum_r2, systems.geometric);
-        if (intensity) {
+        // The photometric rows, against each reference image there is.
+        const std::pair<const IntensityModel*, LinearSystem6*> references[2] = {
+            {intensity, &systems.photometric}, {previous, &systems.frame}};
+        for (const auto& [reference, system] : references) {
+            if (!reference) continue;
             IntensitySamples samples;
             const int rows =
-                gather_intensity(m, source.intensity->row(row) + u0, *intensity, b, samples);
+                gather_intensity(m, source.intensity->row(row) + u0, *reference, b, samples);
             if (rows) {
                 photometric_rows(a, m, b, samples, acc.X);
-                acc.commit(m, size_t(rows), 0.0, systems.photometric);
+                acc.commit(m, size_t(rows), 0.0, *system);
             }
         }
     }
@@ -368,16 +376,16 @@ void accumulate_row(const Association& a, const SourceLevel& source, const Proje
 /// is the relative trust: where depth is precise and the fused colour blurred (the synthetic
 /// scenes) the photometric term fades; where the geometric residuals are large (fast motion,
 /// rolling shutter) it takes over.
-double photometric_weight(const Systems& s, double lambda) {
-    if (lambda <= 0 || s.photometric.count == 0 || s.geometric.count == 0) return 0.0;
+double photometric_weight(const LinearSystem6& geometric, const LinearSystem6& photometric,
+                          double lambda) {
+    if (lambda <= 0 || photometric.count == 0 || geometric.count == 0) return 0.0;
     // Floors: no term is trusted beyond its measurement's resolution, 0.5 mm of depth (the
     // bilateral-filtered Kinect at 1 m is ~1 mm) and one 8-bit grey level; without them a
     // noise-free fit drives a variance to 0 and the other term's weight with it.
     constexpr double kMinVarGeometric = 0.0005 * 0.0005;
     constexpr double kMinVarPhotometric = (1.0 / 255) * (1.0 / 255);
-    const double var_g = std::max(kMinVarGeometric, s.geometric.cost / double(s.geometric.count));
-    const double var_p =
-        std::max(kMinVarPhotometric, s.photometric.cost / double(s.photometric.count));
+    const double var_g = std::max(kMinVarGeometric, geometric.cost / double(geometric.count));
+    const double var_p = std::max(kMinVarPhotometric, photometric.cost / double(photometric.count));
     const double w = lambda * var_g / var_p;
     return std::isfinite(w) ? w : 0.0;
 }
@@ -388,9 +396,10 @@ double photometric_weight(const Systems& s, double lambda) {
 /// of its own footprint (a 2x2 average of the finer intensities, not one sharp pixel of the
 /// four), and the term costs a quarter per level of difference.
 int photometric_level(const std::vector<SourceLevel>& levels, const ProjectiveModel& model, int l) {
-    if (!model.intensity) return l;
+    const Image<float>* reference = model.intensity ? model.intensity : model.previous_intensity;
+    if (!reference) return l;
     for (int k = l; k < int(levels.size()); ++k) {
-        if (levels[size_t(k)].vertices->width <= model.intensity->width) return k;
+        if (levels[size_t(k)].vertices->width <= reference->width) return k;
     }
     return l;
 }
@@ -423,6 +432,10 @@ void check_inputs(const std::vector<SourceLevel>& levels, const ProjectiveModel&
     if (model.intensity &&
         (model.intensity->width != model.K.width || model.intensity->height != model.K.height))
         throw std::invalid_argument(where + "model intensity image differs in size from model.K");
+    if (model.previous_intensity && (model.previous_intensity->width != model.K.width ||
+                                     model.previous_intensity->height != model.K.height))
+        throw std::invalid_argument(
+            where + "previous frame's intensity image differs in size from model.K");
     if (levels.empty()) throw std::invalid_argument(where + "no source levels");
     for (size_t l = 0; l < levels.size(); ++l) {
         const SourceLevel& s = levels[l];
@@ -448,20 +461,22 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
     check_inputs(levels, model);
     const int num_levels = int(std::min(levels.size(), config.iterations.size()));
 
-    // The model's intensity gradient, once for all levels, when any level uses it.
-    std::optional<IntensityModel> intensity;
-    if (config.color_weight > 0 && model.intensity) {
-        for (int l = 0; l < num_levels; ++l) {
-            const int pl = photometric_level(levels, model, l);
-            if (levels[size_t(pl)].intensity && config.iterations[size_t(l)] > 0 &&
-                l <= config.color_max_level) {
-                intensity.emplace(*model.intensity, *model.vertices,
-                                  model.T_world_camera.translation().cast<float>(),
-                                  config.color_discontinuity);
-                break;
-            }
-        }
+    // The reference images' intensity gradients, once for all levels, when any level uses
+    // them: the model's colour (masked at its depth discontinuities, where fused colour mixes
+    // surfaces) and the previous frame's intensity (one exposure, sharp: not masked).
+    std::optional<IntensityModel> intensity, previous;
+    bool photometric_levels = false;
+    for (int l = 0; l < num_levels; ++l) {
+        const int pl = photometric_level(levels, model, l);
+        photometric_levels |= levels[size_t(pl)].intensity && config.iterations[size_t(l)] > 0 &&
+                              l <= config.color_max_level;
     }
+    if (photometric_levels && config.color_weight > 0 && model.intensity)
+        intensity.emplace(*model.intensity, *model.vertices,
+                          model.T_world_camera.translation().cast<float>(),
+                          config.color_discontinuity);
+    if (photometric_levels && config.frame_color_weight > 0 && model.previous_intensity)
+        previous.emplace(*model.previous_intensity, *model.vertices, Eigen::Vector3f::Zero(), 0.0f);
 
     Result result;
     Eigen::Isometry3d T = T_world_camera_init;
@@ -475,10 +490,12 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
         // when this level is finer (see photometric_level).
         const int pl = photometric_level(levels, model, l);
         const SourceLevel& photo_source = levels[size_t(pl)];
+        const bool photometric_level_here = photo_source.intensity && l <= config.color_max_level;
         const IntensityModel* level_intensity =
-            intensity && photo_source.intensity && l <= config.color_max_level ? &*intensity
-                                                                               : nullptr;
-        double w = 0;  // the photometric rows' weight at this level
+            intensity && photometric_level_here ? &*intensity : nullptr;
+        const IntensityModel* level_previous =
+            previous && photometric_level_here ? &*previous : nullptr;
+        double w = 0, w_previous = 0;  // the photometric terms' weights at this level
         for (int it = 0; it < max_iterations; ++it) {
             const Eigen::Vector3d pivot = T.translation();
             Association a = make_association(T, model, config, pivot);
@@ -499,7 +516,8 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
                 }
                 return d;
             };
-            const auto pass = [&](const SourceLevel& src, const IntensityModel* I, bool geo) {
+            const auto pass = [&](const SourceLevel& src, const IntensityModel* I,
+                                  const IntensityModel* F, bool geo) {
                 std::vector<Rigid> motion;
                 Association as = a;
                 if (rolling_shutter.readout > 0) {
@@ -507,23 +525,31 @@ Result align_projective(const std::vector<SourceLevel>& levels, const Projective
                     as.row_motion = &motion;
                 }
                 const auto row_fn = [&](int row, Systems& s) {
-                    accumulate_row(as, src, model, I, geo, row, s);
+                    accumulate_row(as, src, model, I, F, geo, row, s);
                 };
                 return reduce_rows<6, decltype(row_fn), Systems>(src.vertices->height, row_fn,
                                                                  config.deterministic);
             };
             Systems systems;
-            if (level_intensity && pl != l) {
-                systems = pass(source, nullptr, true);
-                systems += pass(photo_source, level_intensity, false);
+            if ((level_intensity || level_previous) && pl != l) {
+                systems = pass(source, nullptr, nullptr, true);
+                systems += pass(photo_source, level_intensity, level_previous, false);
             } else {
-                systems = pass(source, level_intensity, true);
+                systems = pass(source, level_intensity, level_previous, true);
             }
             LinearSystem6 system = systems.geometric;
             // The balance is set at a level's first linearisation and then held, so that the
             // level's iterations minimise one objective (re-estimated at every step, a term
             // that starts to win would gain weight as its own residuals fall).
-            if (it == 0) w = photometric_weight(systems, config.color_weight);
+            if (it == 0) {
+                w = photometric_weight(systems.geometric, systems.photometric, config.color_weight);
+                w_previous =
+                    photometric_weight(systems.geometric, systems.frame, config.frame_color_weight);
+            }
+            if (w_previous > 0) {
+                system.JtJ += w_previous * systems.frame.JtJ;
+                system.Jtr += w_previous * systems.frame.Jtr;
+            }
             if (w > 0) {
                 system.JtJ += w * systems.photometric.JtJ;
                 system.Jtr += w * systems.photometric.Jtr;

@@ -20,6 +20,10 @@ struct ProjectiveModel {
     Eigen::Isometry3d T_world_camera = Eigen::Isometry3d::Identity();
     /// Optional: intensity in [0, 1] per model pixel (NaN where empty), for the photometric term.
     const Image<float>* intensity = nullptr;
+    /// Optional: the previous frame's intensity, pixel for pixel with the model's maps (the
+    /// model rendered at that frame's pose, as a frame-to-model tracker's prediction is), for
+    /// the second photometric term (ProjectiveIcpConfig::frame_color_weight).
+    const Image<float>* previous_intensity = nullptr;
 };
 
 /// One level of the source (the new frame), camera frame.
@@ -47,6 +51,12 @@ struct ProjectiveIcpConfig {
     /// at levels <= color_max_level where the source and the model have intensity images.
     float color_weight = 0.0f;
     float color_huber_delta = 0.1f;  ///< intensity units: robust weight on r_photo
+    /// Relative weight of a second photometric term, against the previous frame's intensity
+    /// (ProjectiveModel::previous_intensity) instead of the model's colour, balanced the same
+    /// way (its own sigma^2) and at the same levels. The fused colour is blurred by the voxels
+    /// and averaged over exposures but holds over many frames; one frame's is sharp and of
+    /// nearly the same exposure but constrains only the motion since that frame. 0: off.
+    float frame_color_weight = 0.0f;
     /// No photometric rows at the model's depth discontinuities: a model pixel whose 3D distance
     /// to its right or lower neighbour exceeds this fraction of its range from the model camera
     /// (a jump, or a surface steeper than about 75 degrees to the ray at the 320x240 level, whose

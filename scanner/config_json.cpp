@@ -46,7 +46,7 @@ nlohmann::json to_json(const PreprocessConfig& c) {
 }
 
 nlohmann::json to_json(const icp::ProjectiveIcpConfig& c) {
-    static_assert(field_count<icp::ProjectiveIcpConfig>() == 12,
+    static_assert(field_count<icp::ProjectiveIcpConfig>() == 13,
                   "serialise the new ProjectiveIcpConfig field");
     return {{"iterations", c.iterations},
             {"max_distance", c.max_distance},
@@ -56,6 +56,7 @@ nlohmann::json to_json(const icp::ProjectiveIcpConfig& c) {
             {"deterministic", c.deterministic},
             {"color_weight", c.color_weight},
             {"color_huber_delta", c.color_huber_delta},
+            {"frame_color_weight", c.frame_color_weight},
             {"color_discontinuity", c.color_discontinuity},
             {"color_max_level", c.color_max_level},
             {"noise_weighting", c.noise_weighting},

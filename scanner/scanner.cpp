@@ -19,7 +19,8 @@ double ms_since(Clock::time_point t0) {
 }
 
 constexpr uint32_t kStateMagic = 0x53435653;  // "SVCS"
-constexpr uint32_t kStateVersion = 2;         // 2: without the velocity and frame count
+constexpr uint32_t kStateVersion = 3;         // 2: without the velocity and frame count; 3: the
+                                              // previous frame's luma
 
 void write_pose(binary::Writer& w, const Eigen::Isometry3d& T) {
     w.value(Eigen::Matrix<double, 3, 4>(T.matrix().topRows<3>()));
@@ -124,6 +125,11 @@ FrameResult Scanner::process(const Frame& frame) {
     // In place: the pyramid's images are reused from frame to frame (fresh multi-MB images
     // cost tens of ms in page faults here).
     preprocess(frame.depth, K_, config_.preprocess, pyramid_);
+    // The frame's luma pyramid, when a photometric term will read it (now, or as the previous
+    // frame of the next one).
+    const bool has_color = !frame.color.empty();
+    if (has_color && (config_.icp.color_weight > 0 || config_.icp.frame_color_weight > 0))
+        intensity_pyramid(frame.color, pyramid_);
     const FramePyramid& pyramid = pyramid_;
     out.ms[kPreprocess] = ms_since(t0);
 
@@ -132,19 +138,25 @@ FrameResult Scanner::process(const Frame& frame) {
         out.tracked = true;  // the first frame defines the world frame
     } else {
         t0 = Clock::now();
-        // Combined 2D/3D tracking when asked: the frame's luma against the prediction's.
-        const bool photometric = config_.icp.color_weight > 0 && !frame.color.empty() &&
-                                 prediction_.color.width == prediction_.vertices.width;
-        if (photometric) {
-            intensity_pyramid(frame.color, pyramid_);
-            masked_intensity(prediction_.color, prediction_.vertices, model_intensity_);
-        }
+        // Combined 2D/3D tracking when asked: the frame's luma against the prediction's colour
+        // and against the previous frame's luma.
+        const bool model_term = config_.icp.color_weight > 0 && has_color &&
+                                prediction_.color.width == prediction_.vertices.width;
+        const bool frame_term = config_.icp.frame_color_weight > 0 &&
+                                config_.icp.color_weight > 0 && has_color &&
+                                previous_intensity_.width == prediction_.vertices.width &&
+                                previous_intensity_.height == prediction_.vertices.height;
+        const bool photometric = model_term || frame_term;
+        if (model_term) masked_intensity(prediction_.color, prediction_.vertices, model_intensity_);
         std::vector<icp::SourceLevel> levels;
         for (const auto& l : pyramid.levels)
             levels.push_back({&l.vertices, &l.normals, photometric ? &l.intensity : nullptr});
-        const icp::ProjectiveModel model{&prediction_.vertices, &prediction_.normals, prediction_.K,
+        const icp::ProjectiveModel model{&prediction_.vertices,
+                                         &prediction_.normals,
+                                         prediction_.K,
                                          prediction_.T_world_camera,
-                                         photometric ? &model_intensity_ : nullptr};
+                                         model_term ? &model_intensity_ : nullptr,
+                                         frame_term ? &previous_intensity_ : nullptr};
         // A rolling shutter's readout as a share of the time since the last tracked frame.
         icp::RollingShutter rolling{0.0, T_last_};
         if (config_.rolling_shutter_ms > 0 && frame.timestamp > t_last_)
@@ -185,6 +197,16 @@ FrameResult Scanner::process(const Frame& frame) {
         map_->predict(K_, T, prediction_);  // in place, reusing the images
         has_prediction_ = true;
         out.ms[kRaycast] = ms_since(t0);
+        // This frame's luma at the prediction's resolution, for the next frame's
+        // frame-to-frame photometric term.
+        previous_intensity_ = Image<float>();
+        if (has_color && config_.icp.frame_color_weight > 0)
+            for (const auto& l : pyramid.levels)
+                if (l.intensity.width == prediction_.vertices.width &&
+                    l.intensity.height == prediction_.vertices.height) {
+                    previous_intensity_ = l.intensity;
+                    break;
+                }
 
         T_last_ = T;
         t_last_ = frame.timestamp;
@@ -214,6 +236,7 @@ void Scanner::save_state(std::ostream& os) const {
     w.image(prediction_.normals);
     w.image(prediction_.color);
     w.image(prediction_.depth);
+    w.image(previous_intensity_);
     // The map's state as one sized block: its reader (OpenVDB's stream) may read ahead.
     std::ostringstream map_state(std::ios::binary);
     map_->save_state(map_state);
@@ -249,6 +272,7 @@ void Scanner::load_state(std::istream& is) {
     r.image(prediction_.normals, "prediction normals");
     r.image(prediction_.color, "prediction colour");
     r.image(prediction_.depth, "prediction depth");
+    r.image(previous_intensity_, "previous frame's intensity");
     std::string map_state;
     r.string(map_state, "map state");
     std::istringstream map_stream(std::move(map_state), std::ios::binary);

@@ -61,10 +61,13 @@ struct ScanConfig {
     /// Tracking runs at the prediction's resolution (level 1, 320x240) and coarser: a
     /// full-resolution level would match four source points to each model pixel, at four times
     /// the cost, for no gain in accuracy. The photometric term (lambda 15) and the noise
-    /// weighting run at that finest level; 6 iterations there, 4 at the coarse one. The
-    /// measurements behind these defaults: docs/SCANNER.md.
+    /// weighting run at that finest level; 6 iterations there, 4 at the coarse one. A second
+    /// photometric term (lambda 10) compares the frame with the previous frame's luma, which
+    /// is sharp where the fused colour is blurred; it is on only with the first (color_weight
+    /// 0 is geometry only). The measurements behind these defaults: docs/SCANNER.md.
     icp::ProjectiveIcpConfig icp{.iterations = {0, 6, 4},
                                  .color_weight = 15.0f,
+                                 .frame_color_weight = 10.0f,
                                  .color_max_level = 1,
                                  .noise_weighting = 1.0f,
                                  .noise_max_level = 1};
@@ -135,6 +138,9 @@ class Scanner {
     Eigen::Isometry3d T_last_ = Eigen::Isometry3d::Identity();  ///< last tracked pose
     double t_last_ = 0;             ///< timestamp of the last tracked frame
     Image<float> model_intensity_;  ///< the prediction's luma, for the photometric term
+    /// The last tracked frame's luma at the prediction's resolution (empty without colour), for
+    /// the frame-to-frame photometric term: the prediction is rendered at that frame's pose.
+    Image<float> previous_intensity_;
 };
 
 }  // namespace vscan::scanner

@@ -350,6 +350,33 @@ TEST(IcpProjective, PhotometricTermRecoversMotionAlongATexturedPlane) {
     EXPECT_LT(combined.rmse, 2e-4);
 }
 
+// The second photometric term: the previous frame's intensity, pixel for pixel with the model
+// (rendered at that frame's pose), fixes the same motion along a textured plane with no model
+// colour at all; it is off at its default weight.
+TEST(IcpProjective, PreviousFramesIntensityRecoversMotionAlongATexturedPlane) {
+    Scene plane;
+    plane.planes = {{Eigen::Vector3d(0.2, -0.3, -1.0).normalized(), -2.0}};
+    const Problem p = make_problem(plane, pose_a(), pose_b());
+    ProjectiveModel model = p.model(false);
+    model.previous_intensity = &p.model_intensity;  // what the camera saw at T_model
+    ProjectiveIcpConfig config;
+    config.color_weight = 1.0f;  // no model colour: this term has nothing to read
+    const Result off = align_projective(p.levels(true), model, p.T_model, config);
+    config.frame_color_weight = 1.0f;
+    const Result on = align_projective(p.levels(true), model, p.T_model, config);
+    std::cout << "previous frame's intensity: dt "
+              << translation_error(on.transform, p.T_source) * 1e3 << " mm (without it "
+              << translation_error(off.transform, p.T_source) * 1e3 << " mm)\n";
+    EXPECT_GT(translation_error(off.transform, p.T_source), 0.01);
+    EXPECT_LT(translation_error(on.transform, p.T_source), 1e-3);
+    EXPECT_LT(rotation_error_deg(on.transform, p.T_source), 0.05);
+    // An image of another size is refused.
+    const Image<float> small(10, 10, 0.5f);
+    model.previous_intensity = &small;
+    EXPECT_THROW((void)align_projective(p.levels(true), model, p.T_model, config),
+                 std::invalid_argument);
+}
+
 // The photometric weight balances the two terms by their own residual variances, so the answer
 // does not depend on the units of intensity: here the source's intensities are rendered 1 cm
 // to the side of its geometry, the two terms disagree, and the answer is a compromise that

@@ -212,6 +212,12 @@ Command add_scan_command(CLI::App& app) {
                   "registered to depth, as with --camera 7scenes)")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
+    c->add_option("--frame-color-weight", a->config.icp.frame_color_weight,
+                  "Relative weight of the second photometric term, against the previous frame's "
+                  "luma instead of the model's colour (balanced the same way; on only with "
+                  "--color-weight above 0)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
     c->add_option("--noise-weighting", a->config.icp.noise_weighting,
                   "Down-weight far (noisier) depth in tracking: 0 off, 1 inverse variance of the "
                   "Kinect noise model")
