@@ -6,8 +6,10 @@
 ///   2. the head pose by robust point-to-plane ICP against the current expression, on the rigid
 ///      vertices (the face without mouth and eyes), expression weights held;
 ///   3. pose and expression weights jointly: point-to-plane data term (model vertices to the
-///      depth by projective lookup, icp::ProjectiveSearch), temporal smoothness and an l1
-///      sparsity prior on the weights, damping, the weights' [0, 1] bounds as the core's box;
+///      depth by projective lookup at their sub-pixel projection, the depth interpolated on the
+///      vertex's ray), temporal smoothness about the weights predicted from the last ones and
+///      their velocity, an l1 sparsity prior on the weights, damping, the weights' [0, 1]
+///      bounds as the core's box;
 ///      plus, when the frame has 2D landmarks, the core's ProjectedLandmarkTerm on the rig's
 ///      landmark vertices (pixels, Huber kernel; the rigid landmarks in step 2 as well); and,
 ///      with colour, the colour term (photometric.hpp): each model point keeps the grey value
