@@ -34,30 +34,6 @@ float kernel_residual(const DataTermConfig& c, const Eigen::Vector3d& m, const E
     return float(std::fabs(n.dot(m - q)));
 }
 
-/// Robust weights from the residuals (the Trimmed kernel's threshold from this update's);
-/// returns the inlier count and sets the inliers' RMSE.
-size_t assign_weights(const DataTermConfig& c, std::vector<MatchState>& matches, double& rmse) {
-    RobustKernel kernel = c.kernel;
-    if (kernel.type == KernelType::Trimmed) {
-        std::vector<float> r;
-        r.reserve(matches.size());
-        for (const auto& m : matches)
-            if (m.residual >= 0) r.push_back(m.residual);
-        kernel.scale = trim_threshold(r, c.trim_fraction);
-    }
-    size_t inliers = 0;
-    double sum = 0;
-    for (auto& m : matches) {
-        m.weight = m.residual >= 0 ? kernel.weight(m.residual) : 0.0f;
-        if (m.weight > 0) {
-            ++inliers;
-            sum += double(m.residual) * m.residual;
-        }
-    }
-    rmse = inliers ? std::sqrt(sum / double(inliers)) : 0.0;
-    return inliers;
-}
-
 /// The weighted cost of one match at model point m (plane and point parts).
 double match_cost(const DataTermConfig& c, const MatchState& s, const Eigen::Vector3d& m) {
     double e = 0;
@@ -130,6 +106,28 @@ double matches_cost(const DataTermConfig& c, double weight, const std::vector<Ma
 }
 
 }  // namespace
+
+size_t assign_weights(const DataTermConfig& c, std::vector<MatchState>& matches, double& rmse) {
+    RobustKernel kernel = c.kernel;
+    if (kernel.type == KernelType::Trimmed) {
+        std::vector<float> r;
+        r.reserve(matches.size());
+        for (const auto& m : matches)
+            if (m.residual >= 0) r.push_back(m.residual);
+        kernel.scale = trim_threshold(r, c.trim_fraction);
+    }
+    size_t inliers = 0;
+    double sum = 0;
+    for (auto& m : matches) {
+        m.weight = m.residual >= 0 ? kernel.weight(m.residual) : 0.0f;
+        if (m.weight > 0) {
+            ++inliers;
+            sum += double(m.residual) * m.residual;
+        }
+    }
+    rmse = inliers ? std::sqrt(sum / double(inliers)) : 0.0;
+    return inliers;
+}
 
 // ---------------------------------------------------------------------------------------------
 void MatchTerm::linearise(const Model& model, NormalEquations& equations) const {

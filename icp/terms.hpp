@@ -47,6 +47,12 @@ struct MatchState {
     SurfacePoint surface;  ///< or the surface point (Model::has_surface), when its element >= 0
 };
 
+/// @brief Robust weights from the matches' kernel residuals (the Trimmed kernel's threshold
+/// from this set's own residuals; a negative residual is no match): returns the inlier count
+/// and sets the inliers' RMSE. The point-matching terms call it at each update(); a term
+/// outside the core that finds its matches its own way can too.
+size_t assign_weights(const DataTermConfig& c, std::vector<MatchState>& matches, double& rmse);
+
 /// @brief What the point-matching terms share: per match the target point, its normal, the
 /// robust weight and the kernel residual (fixed at update()), and from them the rows, the cost
 /// and the report. A derived term finds the matches.

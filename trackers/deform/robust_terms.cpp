@@ -28,31 +28,6 @@ float kernel_residual(const icp::DataTermConfig& c, const Eigen::Vector3d& e,
     return float(std::fabs(n.dot(e)));
 }
 
-/// The robust weights from the residuals (the Trimmed kernel's threshold from this update's);
-/// returns the inlier count and sets the inliers' RMSE.
-size_t assign_weights(const icp::DataTermConfig& c, std::vector<icp::MatchState>& matches,
-                      double& rmse) {
-    icp::RobustKernel kernel = c.kernel;
-    if (kernel.type == icp::KernelType::Trimmed) {
-        std::vector<float> r;
-        r.reserve(matches.size());
-        for (const auto& m : matches)
-            if (m.residual >= 0) r.push_back(m.residual);
-        kernel.scale = icp::trim_threshold(r, c.trim_fraction);
-    }
-    size_t inliers = 0;
-    double sum = 0;
-    for (auto& m : matches) {
-        m.weight = m.residual >= 0 ? kernel.weight(m.residual) : 0.0f;
-        if (m.weight > 0) {
-            ++inliers;
-            sum += double(m.residual) * m.residual;
-        }
-    }
-    rmse = inliers ? std::sqrt(sum / double(inliers)) : 0.0;
-    return inliers;
-}
-
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -95,7 +70,7 @@ void ModelToTargetTerm::update(const icp::Model& model) {
             s.residual = kernel_residual(config_, m - s.q, s.n);
         }
     });
-    inliers_ = assign_weights(config_, matches_, rmse_);
+    inliers_ = icp::assign_weights(config_, matches_, rmse_);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -141,7 +116,7 @@ void TargetToVerticesTerm::update(const icp::Model& model) {
             s.residual = kernel_residual(config_, model.point(size_t(match.index)) - s.q, s.n);
         }
     });
-    inliers_ = assign_weights(config_, matches_, rmse_);
+    inliers_ = icp::assign_weights(config_, matches_, rmse_);
 }
 
 // ---------------------------------------------------------------------------------------------
