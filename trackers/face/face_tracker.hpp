@@ -31,9 +31,13 @@ namespace vscan::face {
 
 struct FaceTrackerConfig {
     trackers::SegmentConfig segment{0.25, 0.2, 2.0, 400};
-    int max_points = 1500;  ///< model vertices in the data term (spread over the face)
-    int rigid_iterations = 4;
-    int full_iterations = 6;
+    /// Model vertices in the data term (spread over the face: ICT's face area thinned by 2).
+    /// The rigid stage's 2 iterations, the joint stage's 5 and the colour term on every other
+    /// point pay for them (docs/FACE.md: 1500 points, 4 + 6 iterations and every point in the
+    /// colour term ran at the same speed, ICT weight RMSE 0.075 against 0.070).
+    int max_points = 2000;
+    int rigid_iterations = 2;
+    int full_iterations = 5;
     double max_distance = 0.02;  ///< correspondence gate, metres
     /// Depth-term matches interpolated at the model point's sub-pixel projection (else the
     /// nearest pixel of its 3x3 window).
@@ -77,7 +81,7 @@ struct FaceTrackerConfig {
     /// The model's texture: each point's grey value is the running mean of what the last
     /// `photometric_memory` frames saw at it (1: the previous frame alone).
     int photometric_memory = 100;
-    int photometric_stride = 1;  ///< every Nth of the depth term's model points in the term
+    int photometric_stride = 2;  ///< every Nth of the depth term's model points in the term
     bool rigid_photometric = false;
     /// The first frame's pose: model +z (the face's front) towards the camera, y up.
     bool facing_camera = true;
