@@ -8,11 +8,11 @@ namespace {
 // cannot miss a setting.
 
 nlohmann::json to_json(const tsdf::VolumeConfig& c) {
-    static_assert(field_count<tsdf::VolumeConfig>() == 7, "serialise the new VolumeConfig field");
+    static_assert(field_count<tsdf::VolumeConfig>() == 8, "serialise the new VolumeConfig field");
     return {{"voxel_size", c.voxel_size}, {"truncation", c.truncation},
             {"max_weight", c.max_weight}, {"min_depth", c.min_depth},
             {"max_depth", c.max_depth},   {"weight_falloff", c.weight_falloff},
-            {"vectorised", c.vectorised}};
+            {"color_band", c.color_band}, {"vectorised", c.vectorised}};
 }
 
 nlohmann::json to_json(const SurfelConfig& c) {

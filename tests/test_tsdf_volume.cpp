@@ -230,6 +230,38 @@ TEST(TsdfVolume, ColourIsAveraged) {
         std::invalid_argument);
 }
 
+// A voxel's colour takes only observations that put it within half a voxel of the measured
+// surface (VolumeConfig::color_band), and its first one whatever the distance.
+TEST(TsdfVolume, ColourTakesOnlyObservationsNearTheSurface) {
+    const Intrinsics K = make_intrinsics(160, 120, 131.25);
+    const auto I = Eigen::Isometry3d::Identity();
+    const auto near = render_depth(test::plane({0, 0, 1}, 1.0), K, I);
+    const auto far = render_depth(test::plane({0, 0, 1}, 1.02), K, I);  // 2 voxels behind
+    const ColorImage red(K.width, K.height, Rgb8(200, 0, 0)),
+        blue(K.width, K.height, Rgb8(0, 0, 200));
+    const auto colour = [](const Volume& v, int z) {
+        return unpack_color(v.color->tree().getValue(openvdb::Coord(0, 0, z)));
+    };
+    for (float band : {0.5f, 1e9f}) {
+        VolumeConfig cfg;
+        cfg.color_band = band;
+        Volume vol(cfg);
+        vol.integrate(near, red, K, I);
+        vol.integrate(far, blue, K, I);
+        // z = 1.00 m: on the first surface, 2 cm in front of the second.
+        const Eigen::Vector3f at_near = colour(vol, 100);
+        // z = 1.02 m: 2 cm behind the first surface (its first observation, red), then on the
+        // second: the mean.
+        const Eigen::Vector3f at_far = colour(vol, 102);
+        EXPECT_EQ(at_far, Eigen::Vector3f(100, 0, 100)) << band;
+        if (band < 1) {
+            EXPECT_EQ(at_near, Eigen::Vector3f(200, 0, 0));  // the blue frame passed it by
+        } else {
+            EXPECT_EQ(at_near, Eigen::Vector3f(100, 0, 100));  // every update: mixed
+        }
+    }
+}
+
 TEST(TsdfVolume, SaveLoadRoundTrip) {
     const Intrinsics K = make_intrinsics(320, 240, 262.5);
     VolumeConfig cfg;
@@ -239,6 +271,7 @@ TEST(TsdfVolume, SaveLoadRoundTrip) {
     cfg.min_depth = 0.3f;
     cfg.max_depth = 3.5f;
     cfg.weight_falloff = true;
+    cfg.color_band = 1.5f;
     Volume vol(cfg);
     const auto T = look_at({0.1, 0.0, -0.9}, Eigen::Vector3d::Zero());
     const auto depth = render_depth(test::sphere(Eigen::Vector3d::Zero(), 0.3), K, T);
@@ -255,6 +288,7 @@ TEST(TsdfVolume, SaveLoadRoundTrip) {
     EXPECT_EQ(back.config().min_depth, cfg.min_depth);
     EXPECT_EQ(back.config().max_depth, cfg.max_depth);
     EXPECT_TRUE(back.config().weight_falloff);
+    EXPECT_EQ(back.config().color_band, cfg.color_band);
     EXPECT_EQ(back.leaf_count(), vol.leaf_count());
     EXPECT_EQ(back.tsdf->activeVoxelCount(), vol.tsdf->activeVoxelCount());
     EXPECT_EQ(back.tsdf->background(), cfg.truncation);

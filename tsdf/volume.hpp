@@ -25,6 +25,14 @@ struct VolumeConfig {
     /// (mean +0.4 mm -> 0 on a 0.3 m sphere at 1 cm voxels), but weights become fractional, so
     /// a single frame may not reach extract_mesh's default min_weight on slanted surfaces.
     bool weight_falloff = false;
+    /// A voxel's colour takes an observation only where the voxel lies within this many voxels
+    /// of the observed surface along the ray (|sdf| <= color_band x voxel_size), and from its
+    /// first observation whatever the distance, so that every voxel has one. The colour at a
+    /// surface is interpolated from the voxels within a voxel of it; a ray that passes such a
+    /// voxel further off the surface (a slant, a silhouette, free space in front of another
+    /// surface) saw another point of the scene. Large values: every update (the old
+    /// behaviour).
+    float color_band = 0.5f;
     /// The voxel update runs a row of 8 voxels at a time with AVX2 where the CPU has it (x86-64,
     /// GCC or clang; checked at run time); false forces the scalar loop. Both give bit-identical
     /// grids (test_tsdf_simd compares them), so this changes speed only and is not saved.

@@ -51,6 +51,7 @@ void Volume::save(const std::string& path) const {
         meta.insertMeta("min_depth", openvdb::FloatMetadata(config_.min_depth));
         meta.insertMeta("max_depth", openvdb::FloatMetadata(config_.max_depth));
         meta.insertMeta("weight_falloff", openvdb::BoolMetadata(config_.weight_falloff));
+        meta.insertMeta("color_band", openvdb::FloatMetadata(config_.color_band));
         file.write({tsdf, weight, color}, meta);
         file.close();
     } catch (const std::exception& e) {
@@ -73,6 +74,8 @@ Volume Volume::load(const std::string& path) {
         if (auto m = meta->getMetadata<openvdb::BoolMetadata>("weight_falloff")) {
             cfg.weight_falloff = m->value();
         }
+        // Maps written before the band read as the default.
+        cfg.color_band = read_float_meta(*meta, "color_band", cfg.color_band);
         Volume volume(cfg);
         auto tsdf_grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid("tsdf"));
         auto weight_grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid("weight"));

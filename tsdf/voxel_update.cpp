@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <climits>
+#include <cmath>
 #include <cstdint>
 
 #include "tsdf/sampling.hpp"
@@ -43,6 +44,7 @@ float interpolate_depth(const DepthImage& depth, float fu, float fv, int u, int 
 struct LeafUpdate {
     Eigen::Vector3f p0, ax, ay, az;  // camera frame, metres
     float trunc = 0, max_jump = 0, occluded = 0, eps = 0, falloff = 0, max_weight = 0;
+    float color_band = 0;  // metres: |sdf| up to which the colour is updated
     float u_max = 0, v_max = 0;
     float* tv = nullptr;
     float* wv = nullptr;
@@ -69,6 +71,7 @@ LeafUpdate prepare_leaf(const LeafTriple& leaf, const FrameData& f, const Volume
     L.eps = cfg.voxel_size;
     L.falloff = cfg.weight_falloff ? 1.0f / (L.trunc - L.eps) : 0.0f;
     L.max_weight = cfg.max_weight;
+    L.color_band = cfg.color_band * vs;
     L.u_max = float(f.depth->width) - 0.5f;
     L.v_max = float(f.depth->height) - 0.5f;
     L.tv = leaf.tsdf->buffer().data();
@@ -140,7 +143,7 @@ void update_leaf_scalar(const LeafTriple& leaf, const FrameData& f, const Volume
                 if (!(wm > 0)) continue;
                 const float w = wv[n], w_new = w + wm, inv = 1.0f / w_new;
                 tv[n] = (tv[n] * w + obs * wm) * inv;
-                if (cv) {
+                if (cv && (std::abs(sdf) <= L.color_band || w == 0)) {
                     const Rgb8& c = f.color->data[pixel];
                     float fused[3];
                     for (int k = 0; k < 3; ++k) {
@@ -252,7 +255,8 @@ __attribute__((target("avx2"))) void update_leaf_avx2(const LeafTriple& leaf, co
                  band_end = _mm256_set1_ps(L.trunc + L.max_jump),
                  max_jump = _mm256_set1_ps(L.max_jump), occluded = _mm256_set1_ps(L.occluded),
                  minus_eps = _mm256_set1_ps(-L.eps), falloff = _mm256_set1_ps(L.falloff),
-                 max_weight = _mm256_set1_ps(L.max_weight);
+                 max_weight = _mm256_set1_ps(L.max_weight),
+                 color_band = _mm256_set1_ps(L.color_band);
     const __m256i width_i = _mm256_set1_epi32(width), zero_i = _mm256_setzero_si256(),
                   u0_max = _mm256_set1_epi32(width - 2),
                   v0_max = _mm256_set1_epi32(depth.height - 2);
@@ -344,7 +348,12 @@ __attribute__((target("avx2"))) void update_leaf_avx2(const LeafTriple& leaf, co
             _mm256_storeu_ps(L.tv + base, _mm256_blendv_ps(t, t_new, live));
             _mm256_storeu_ps(L.wv + base, _mm256_blendv_ps(w, std_min(w_new, max_weight), live));
             if (L.cv) {
-                update_colour8(L.cv + base, rgb, pixel, live, w, wm, inv);
+                // As the scalar loop: within the colour band, or the voxel's first observation.
+                const __m256 near =
+                    _mm256_or_ps(_mm256_cmp_ps(_mm256_andnot_ps(_mm256_set1_ps(-0.0f), sdf),
+                                               color_band, _CMP_LE_OQ),
+                                 _mm256_cmp_ps(w, zero, _CMP_EQ_OQ));
+                update_colour8(L.cv + base, rgb, pixel, _mm256_and_ps(live, near), w, wm, inv);
             }
             updated |= uint64_t(lanes) << (y << 3);
         }
