@@ -45,17 +45,7 @@ bool MeshCorrespondence::find(const Eigen::Vector3f& query, float max_distance_s
             const auto& q = mesh.point(TriMesh::VertexHandle(face_vertices_[size_t(face)][k]));
             p[k] = {q[0], q[1], q[2]};
         }
-        // Barycentric coordinates by areas (Ericson 2005, sec. 3.4), on the closest point.
-        const Eigen::Vector3f e0 = p[1] - p[0], e1 = p[2] - p[0], e2 = closest - p[0];
-        const float d00 = e0.dot(e0), d01 = e0.dot(e1), d11 = e1.dot(e1);
-        const float d20 = e2.dot(e0), d21 = e2.dot(e1), den = d00 * d11 - d01 * d01;
-        if (den > 0) {
-            const float b1 = (d11 * d20 - d01 * d21) / den, b2 = (d00 * d21 - d01 * d20) / den;
-            match.barycentric = {1.0f - b1 - b2, b1, b2};
-            int corner = 0;
-            match.barycentric.maxCoeff(&corner);
-            match.index = face_vertices_[size_t(face)][corner];
-        }
+        set_barycentric(p, face_vertices_[size_t(face)], closest, match);
     }
     return true;
 }

@@ -199,8 +199,8 @@ NonRigidResult NonRigidRegistration::register_to(const Target& target,
     for (const auto& l : landmarks) pairs.push_back({size_t(l.source_vertex), l.target});
     icp::LandmarkTerm landmark_term(
         pairs, pairs.empty() ? 0.0 : config_.landmark_weight / double(pairs.size()));
-    TargetToVerticesTerm reverse_term(data_cloud, data,
-                                      config_.symmetric_weight / double(data_cloud.size()));
+    icp::TargetToModelTerm reverse_term(data_cloud, data,
+                                        config_.symmetric_weight / double(data_cloud.size()));
     std::vector<icp::Term*> terms = {&data_term, &smooth};
     if (!pairs.empty()) terms.push_back(&landmark_term);
     if (config_.symmetric_weight > 0) terms.push_back(&reverse_term);

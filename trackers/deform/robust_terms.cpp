@@ -8,6 +8,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include "raycast/mesh_correspondence.hpp"
 #include "raycast/mesh_raycast.hpp"
 
 namespace vscan::deform {
@@ -68,52 +69,6 @@ void ModelToTargetTerm::update(const icp::Model& model) {
                 test_normals_ ? test_normals_->normal_at(match).cast<double>() : s.n;
             if (!normals_compatible(config_, tested, model.normal(i))) continue;
             s.residual = kernel_residual(config_, m - s.q, s.n);
-        }
-    });
-    inliers_ = icp::assign_weights(config_, matches_, rmse_);
-}
-
-// ---------------------------------------------------------------------------------------------
-TargetToVerticesTerm::TargetToVerticesTerm(icp::PointCloud data, const icp::DataTermConfig& config,
-                                           double weight)
-    : icp::MatchTerm(config, weight), data_(std::move(data)) {}
-
-void TargetToVerticesTerm::declare(const icp::Model& model, icp::SparsityPattern& pattern) const {
-    icp::declare_points(model, pattern);
-}
-
-void TargetToVerticesTerm::update(const icp::Model& model) {
-    // The search follows the model: a k-d tree over its current points and normals.
-    icp::PointCloud current;
-    current.points.resize(model.size());
-    current.normals.resize(model.size());
-    bool normals = true;
-    for (size_t i = 0; i < model.size(); ++i) {
-        current.points[i] = model.point(i).cast<float>();
-        current.normals[i] = model.normal(i).cast<float>();
-        normals = normals && current.normals[i].allFinite();
-    }
-    if (!normals) current.normals.clear();
-    if (config_.plane_weight > 0 && !normals)
-        throw std::invalid_argument("target-to-model point-to-plane needs model normals");
-    const icp::KdTreeSearch search(std::move(current));
-    const float gate_sq = config_.max_distance * config_.max_distance;
-    matches_.resize(data_.size());
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, data_.size(), 256), [&](const auto& r) {
-        icp::Match match;
-        for (size_t k = r.begin(); k != r.end(); ++k) {
-            icp::MatchState& s = matches_[k];
-            s.residual = -1;
-            s.model_index = -1;
-            if (!search.find(data_.points[k], gate_sq, match)) continue;
-            // q is the data point, n the model's normal: r = n . (m - d).
-            s.q = data_.points[k].cast<double>();
-            s.n = match.normal.cast<double>();
-            s.model_index = match.index;
-            if (data_.has_normals() &&
-                !normals_compatible(config_, s.n, data_.normals[k].cast<double>()))
-                continue;
-            s.residual = kernel_residual(config_, model.point(size_t(match.index)) - s.q, s.n);
         }
     });
     inliers_ = icp::assign_weights(config_, matches_, rmse_);
@@ -288,19 +243,9 @@ bool LocalMeshSearch::find(const Eigen::Vector3f& query, float max_distance_sq,
     match.index = -1;
     match.barycentric = Eigen::Vector3f::Constant(NAN);
     const Eigen::Vector3i& t = faces_[size_t(best_face)];
-    // Barycentric coordinates by areas (Ericson 2005, sec. 3.4), on the closest point.
-    const Eigen::Vector3f e0 = points_[size_t(t[1])] - points_[size_t(t[0])],
-                          e1 = points_[size_t(t[2])] - points_[size_t(t[0])],
-                          e2 = best_point - points_[size_t(t[0])];
-    const float d00 = e0.dot(e0), d01 = e0.dot(e1), d11 = e1.dot(e1);
-    const float d20 = e2.dot(e0), d21 = e2.dot(e1), den = d00 * d11 - d01 * d01;
-    if (den > 0) {
-        const float b1 = (d11 * d20 - d01 * d21) / den, b2 = (d00 * d21 - d01 * d20) / den;
-        match.barycentric = {1.0f - b1 - b2, b1, b2};
-        int corner = 0;
-        match.barycentric.maxCoeff(&corner);
-        match.index = t[corner];
-    }
+    const Eigen::Vector3f corners[3] = {points_[size_t(t[0])], points_[size_t(t[1])],
+                                        points_[size_t(t[2])]};
+    raycast::set_barycentric(corners, t, best_point, match);
     return true;
 }
 

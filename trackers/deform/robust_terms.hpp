@@ -9,10 +9,9 @@
 /// - smoothed_normals: a mesh target's normals from its unit face normals summed over a few
 ///   rings, so that one noisy or spiky face does not set a match's plane or fail its normal
 ///   test.
-/// - ModelToTargetTerm, TargetToVerticesTerm: icp::PointToTargetTerm's and
-///   icp::TargetToModelTerm's matches (closest target point to each deformed vertex; closest
-///   deformed vertex to each target point, a k-d tree refit at every update), with a normal
-///   test of their own.
+/// - ModelToTargetTerm: icp::PointToTargetTerm's matches (closest target point to each deformed
+///   vertex), with a normal test of its own. The other direction (closest deformed vertex to
+///   each target point) is the core's icp::TargetToModelTerm, on the smoothed normals.
 #include <memory>
 #include <vector>
 
@@ -102,21 +101,6 @@ class ModelToTargetTerm final : public icp::MatchTerm {
     const icp::CorrespondenceSearch* target_;
     const NormalOverrideSearch* test_normals_;
     std::vector<char> border_;  // per target point (Match::index): matches there are dropped
-};
-
-/// @brief Target points to the closest vertex of the moving model (icp::TargetToModelTerm's
-/// matches and rows: r = n_model . (m - d)); the normal test compares the data point's normal
-/// with the model's.
-class TargetToVerticesTerm final : public icp::MatchTerm {
-  public:
-    TargetToVerticesTerm(icp::PointCloud data, const icp::DataTermConfig& config,
-                         double weight = 1.0);
-    [[nodiscard]] std::string name() const override { return "target_to_model"; }
-    void declare(const icp::Model& model, icp::SparsityPattern& pattern) const override;
-    void update(const icp::Model& model) override;
-
-  private:
-    icp::PointCloud data_;
 };
 
 }  // namespace vscan::deform
