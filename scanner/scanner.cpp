@@ -199,14 +199,20 @@ FrameResult Scanner::process(const Frame& frame) {
         out.ms[kRaycast] = ms_since(t0);
         // This frame's luma at the prediction's resolution, for the next frame's
         // frame-to-frame photometric term.
-        previous_intensity_ = Image<float>();
+        // (Copied into the same buffer from frame to frame.)
+        const Image<float>* luma = nullptr;
         if (has_color && config_.icp.frame_color_weight > 0)
             for (const auto& l : pyramid.levels)
                 if (l.intensity.width == prediction_.vertices.width &&
                     l.intensity.height == prediction_.vertices.height) {
-                    previous_intensity_ = l.intensity;
+                    luma = &l.intensity;
                     break;
                 }
+        if (luma) {
+            previous_intensity_ = *luma;
+        } else {
+            previous_intensity_ = Image<float>();
+        }
 
         T_last_ = T;
         t_last_ = frame.timestamp;
