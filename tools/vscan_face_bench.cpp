@@ -84,18 +84,6 @@ Command add_face_bench_command(CLI::App& app) {
     c->add_option("--rigid-iterations", a->tracker.rigid_iterations)->capture_default_str();
     c->add_option("--full-iterations", a->tracker.full_iterations)->capture_default_str();
     c->add_option("--sparsity", a->tracker.sparsity_weight)->capture_default_str();
-    c->add_option("--ridge", a->tracker.ridge_weight,
-                  "Gaussian prior about 0 on the weights (relative; 0: off)")
-        ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
-    c->add_option("--debias-iterations", a->tracker.debias_iterations,
-                  "Iterations refitting the active expressions with the l1 prior lightened")
-        ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
-    c->add_option("--debias-sparsity", a->tracker.debias_sparsity,
-                  "The l1 prior's share while debiasing")
-        ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
     c->add_option("--kernel", a->tracker.kernel_scale, "Tukey scale, metres")
         ->capture_default_str();
     c->add_option("--normal-angle", a->tracker.max_normal_angle_deg)->capture_default_str();

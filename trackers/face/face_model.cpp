@@ -516,8 +516,6 @@ Eigen::VectorXd FaceModel::lower() const {
     v.segment(6, x_.size()) = freeze_expressions_ ? x_ : Eigen::VectorXd::Zero(x_.size());
     v.segment(6 + x_.size(), y_.size()) =
         freeze_identity_ ? y_ : Eigen::VectorXd::Constant(y_.size(), -3.0);
-    for (size_t k = 0; k < pinned_.size() && k < size_t(x_.size()); ++k)
-        if (pinned_[k]) v[6 + long(k)] = x_[long(k)];
     v[scale_parameter()] = freeze_scale_ ? s_ : 0.75;
     if (freeze_pose_) v.head<6>().setZero();  // value() is 0 there: the step is pinned
     return v;
@@ -528,8 +526,6 @@ Eigen::VectorXd FaceModel::upper() const {
     v.segment(6, x_.size()) = freeze_expressions_ ? x_ : Eigen::VectorXd::Ones(x_.size());
     v.segment(6 + x_.size(), y_.size()) =
         freeze_identity_ ? y_ : Eigen::VectorXd::Constant(y_.size(), 3.0);
-    for (size_t k = 0; k < pinned_.size() && k < size_t(x_.size()); ++k)
-        if (pinned_[k]) v[6 + long(k)] = x_[long(k)];
     v[scale_parameter()] = freeze_scale_ ? s_ : 1.0 / 0.75;
     if (freeze_pose_) v.head<6>().setZero();
     return v;

@@ -116,9 +116,6 @@ class FaceModel final : public icp::Model {
         freeze_identity_ = identity;
         freeze_scale_ = scale;
     }
-    /// Holds the expressions k with pinned[k] != 0 where they are (empty: none), on top of
-    /// set_frozen.
-    void set_pinned_expressions(std::vector<char> pinned) { pinned_ = std::move(pinned); }
     [[nodiscard]] const std::vector<int>& vertices() const { return vertices_; }
     /// Parameter indices of the expression weights (for priors on them).
     [[nodiscard]] std::vector<int> expression_parameters() const;
@@ -133,7 +130,6 @@ class FaceModel final : public icp::Model {
     Eigen::Vector3d t_ = Eigen::Vector3d::Zero();
     Eigen::VectorXd x_, y_;
     double s_ = 1.0;
-    std::vector<char> pinned_;
     bool freeze_expressions_ = false, freeze_identity_ = true, freeze_scale_ = true,
          freeze_pose_ = false;
     std::vector<Eigen::Vector3d> local_, current_;  // per model point: e(y, x) unscaled; camera

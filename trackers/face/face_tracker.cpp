@@ -260,15 +260,6 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
         Eigen::MatrixXd::Identity(int(ex.size()), int(ex.size())),
         temporal ? config_.temporal_weight * 6e-8 : 0.0, "temporal");
     icp::L1Prior sparse(ex, config_.sparsity_weight * 1.2e-9, "sparsity");
-    // Elastic net: a Gaussian about 0 on the weights as well. Two nearly collinear expressions
-    // (ICT's cheekRaiser and cheekSquint, cosine 0.93 on the face) cost the l1 prior the same
-    // for any split of their sum; the Gaussian splits it evenly where the data cannot tell.
-    // Weight 1: a standard deviation of 0.25 (about the spread of a weight over a sequence)
-    // against the depth term's N matches of 1.5 mm noise, (1.5 mm)^2 / (N 0.25^2).
-    icp::GaussianPrior ridge(
-        ex, Eigen::VectorXd::Zero(int(ex.size())),
-        Eigen::MatrixXd::Identity(int(ex.size()), int(ex.size())),
-        config_.ridge_weight * (1.5e-3 * 1.5e-3) / (double(data_points_) * 0.25 * 0.25), "ridge");
     icp::DampingTerm damping(config_.damping * 1e-9);
     // Identity shapes are PCA components at +1 standard deviation: a unit Gaussian on them, a
     // standard deviation costing as a (0.1 mm)^2 mean residual.
@@ -279,7 +270,6 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
                                       1e-8, "identity_prior");
     std::vector<icp::Term*> terms = {&data, &sparse, &damping};
     if (temporal) terms.push_back(&smooth);
-    if (config_.ridge_weight > 0) terms.push_back(&ridge);
     // The identity is free while calibrating, once a first frame has locked the pose.
     if (free_identity && !id.empty()) terms.push_back(&identity_prior);
     // The scale: a Gaussian about 1, a standard deviation (scale_sigma) costing as the
@@ -312,19 +302,6 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
             r.iterations += icp::minimise(model_, terms, sc).iterations;
             model_.set_frozen(false, !free_identity, !(free_identity && config_.calibrate_scale));
         }
-    }
-    // Debiasing: the l1 prior selected which expressions are active (the others sit at 0);
-    // the active ones are fitted again with the prior lightened, so that it no longer shrinks
-    // them.
-    if (config_.debias_iterations > 0 && !ex.empty()) {
-        std::vector<char> pinned(ex.size(), 0);
-        const Eigen::VectorXd x = model_.value();
-        for (size_t k = 0; k < ex.size(); ++k) pinned[k] = x[ex[k]] <= 1e-9;
-        model_.set_pinned_expressions(pinned);
-        sparse.set_weight(config_.sparsity_weight * 1.2e-9 * config_.debias_sparsity);
-        sc.max_iterations = config_.debias_iterations;
-        r.iterations += icp::minimise(model_, terms, sc).iterations;
-        model_.set_pinned_expressions({});
     }
     const icp::TermReport tr = data.report(model_);
     r.rmse_mm = 1e3 * tr.rmse;

@@ -51,11 +51,6 @@ struct FaceTrackerConfig {
     double temporal_velocity = 1;
     double temporal_velocity_memory = 0.5;
     double sparsity_weight = 1;
-    double ridge_weight = 0;  ///< a Gaussian about 0 on the weights (see face_tracker.cpp)
-    /// After the joint stage, this many iterations more with the expressions at 0 held there
-    /// and the l1 prior at debias_sparsity x its weight (0: none).
-    int debias_iterations = 0;
-    double debias_sparsity = 0;
     double damping = 1;
     double fail_ratio = 3.0;  ///< RMSE over this x the recent median re-initialises
     /// 0: pose and weights solved jointly in the joint stage; N > 0: alternated instead, N
