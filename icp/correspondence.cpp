@@ -1,5 +1,8 @@
 #include "icp/correspondence.hpp"
 
+#include <algorithm>
+#include <cmath>
+
 #include "icp/kdtree.hpp"
 
 namespace vscan::icp {
@@ -114,6 +117,50 @@ bool ProjectiveSearch::find(const Eigen::Vector3f& query, float max_distance_sq,
     match.normal = normals_.empty() ? Eigen::Vector3f::Constant(NAN) : normals_.data[size_t(found)];
     match.distance_sq = best;
     match.index = found;
+    return true;
+}
+
+bool SubpixelProjectiveSearch::find(const Eigen::Vector3f& query, float max_distance_sq,
+                                    Match& match) const {
+    float u, v;
+    if (!K_.project(query, u, v)) return false;
+    const int x0 = int(std::floor(u)), y0 = int(std::floor(v));
+    const float a = u - float(x0), b = v - float(y0);
+    bool ok = points_.inside(x0, y0) && points_.inside(x0 + 1, y0 + 1);
+    Eigen::Vector3f p = Eigen::Vector3f::Zero(), n = Eigen::Vector3f::Zero();
+    float zmin = INFINITY, zmax = -INFINITY;
+    for (int k = 0; k < 4 && ok; ++k) {
+        const int x = x0 + (k & 1), y = y0 + (k >> 1);
+        const Eigen::Vector3f& q = points_(x, y);
+        const Eigen::Vector3f& m = normals_(x, y);
+        if (!valid(q) || !valid(m)) {
+            ok = false;
+            break;
+        }
+        const float w = ((k & 1) ? a : 1 - a) * ((k >> 1) ? b : 1 - b);
+        p += w * q, n += w * m;
+        zmin = std::min(zmin, q.z()), zmax = std::max(zmax, q.z());
+    }
+    if (!ok || zmax - zmin > max_step_ || !(n.norm() > 0)) {
+        const int cu = int(std::lround(u)), cv = int(std::lround(v));
+        if (!points_.inside(cu, cv) || !valid(points_(cu, cv)) || !valid(normals_(cu, cv)))
+            return nearest_->find(query, max_distance_sq, match);
+        const float d2 = (points_(cu, cv) - query).squaredNorm();
+        if (d2 > max_distance_sq) return false;
+        match.point = points_(cu, cv);
+        match.normal = normals_(cu, cv);
+        match.distance_sq = d2;
+        match.index = cv * points_.width + cu;
+        return true;
+    }
+    // On the ray: the depth interpolated, not the points (a chord of the surface).
+    p = K_.backproject(u, v, p.z());
+    const float d2 = (p - query).squaredNorm();
+    if (d2 > max_distance_sq) return false;
+    match.point = p;
+    match.normal = n.normalized();
+    match.distance_sq = d2;
+    match.index = int(std::lround(v)) * points_.width + int(std::lround(u));
     return true;
 }
 

@@ -87,4 +87,35 @@ class ProjectiveSearch final : public CorrespondenceSearch {
     int radius_;
 };
 
+/// Projective lookup at the model point's sub-pixel projection: the depth interpolated
+/// bilinearly between the four pixels around it and put on the model point's ray, with their
+/// normals interpolated, when all four are valid and within `max_step` of each other in depth;
+/// else the pixel the point projects into, and where that has no depth, the closest valid pixel
+/// of the 3x3 window (`nearest`, as ProjectiveSearch).
+/// Why: the closest of nine noisy pixels is the one whose noise happens to bring it nearest the
+/// model point. Its residuals shrink towards 0 and the fit follows the noise. Interpolated
+/// depth is not chosen by its noise, and averages four pixels' noise. Measured (docs/FACE.md):
+/// ICT, 3 sequences, weight RMSE 0.098 -> 0.077 (with the velocity prior). On exact depth it is
+/// no better than the closest pixel: 0.027 against 0.019 worst weight on the built-in face. The
+/// maps and `nearest` are not copied: they must outlive the search.
+class SubpixelProjectiveSearch final : public CorrespondenceSearch {
+  public:
+    SubpixelProjectiveSearch(const PointMap& points, const PointMap& normals, const Intrinsics& K,
+                             float max_step, const ProjectiveSearch& nearest)
+        : points_(points), normals_(normals), K_(K), max_step_(max_step), nearest_(&nearest) {}
+    // The max_step gate (1 cm) keeps the interpolation off depth edges (a nose's or chin's
+    // silhouette); 2 mm, inside the noise, left most matches on the fallback: weight RMSE
+    // 0.04 -> 0.08 in FaceTracker.SubpixelLookupFitsNoisyDepthCloser (built-in face).
+    [[nodiscard]] bool has_normals() const override { return true; }
+    [[nodiscard]] bool find(const Eigen::Vector3f& query, float max_distance_sq,
+                            Match& match) const override;
+
+  private:
+    const PointMap& points_;
+    const PointMap& normals_;
+    Intrinsics K_;
+    float max_step_;
+    const ProjectiveSearch* nearest_;
+};
+
 }  // namespace vscan::icp

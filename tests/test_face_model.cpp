@@ -833,6 +833,30 @@ TEST(ProjectiveSearch, FindsThePixelsPointAndNormal) {
     }
 }
 
+// The sub-pixel lookup: on a plane, the match is the query's own ray at the plane's depth
+// (not the nearest pixel's point); where one of the four pixels has no depth, the pixel the
+// query projects into.
+TEST(ProjectiveSearch, SubpixelLookupIsOnTheQuerysRay) {
+    PlaneMaps m;
+    const icp::ProjectiveSearch nearest(m.points, m.normals, m.K, 1);
+    const icp::SubpixelProjectiveSearch search(m.points, m.normals, m.K, 0.01f, nearest);
+    icp::Match match;
+    const Eigen::Vector3f q = m.K.backproject(20.3f, 10.4f, 1.004f);
+    ASSERT_TRUE(search.find(q, 0.02f * 0.02f, match));
+    EXPECT_LT((match.point - m.K.backproject(20.3f, 10.4f, 1.0f)).norm(), 1e-6f);
+    EXPECT_LT((match.normal - Eigen::Vector3f(0, 0, -1)).norm(), 1e-6f);
+    EXPECT_NEAR(match.distance_sq, (q - m.K.backproject(20.3f, 10.4f, 1.0f)).squaredNorm(), 1e-9f);
+    EXPECT_EQ(match.index, 10 * m.K.width + 20);
+    PlaneMaps holed;
+    holed.points(21, 11) = invalid_point();
+    const icp::ProjectiveSearch nearest_holed(holed.points, holed.normals, holed.K, 1);
+    const icp::SubpixelProjectiveSearch fallback(holed.points, holed.normals, holed.K, 0.01f,
+                                                 nearest_holed);
+    ASSERT_TRUE(fallback.find(q, 0.02f * 0.02f, match));
+    EXPECT_EQ(match.point, holed.points(20, 10));
+    EXPECT_FALSE(fallback.find(q, 0.001f * 0.001f, match));  // the gate
+}
+
 TEST(ProjectiveSearch, GateAndInvalidPixels) {
     PlaneMaps m;
     // The query's own pixel (20, 10) is invalid: its valid neighbour nearest the query wins.

@@ -42,77 +42,6 @@ std::vector<int> thinned_face(const BlendshapeRig& rig, int max_points) {
     return out;
 }
 
-/// Projective lookup at the model point's sub-pixel projection: the depth interpolated
-/// bilinearly between the four pixels around it and put on the model point's ray, with their
-/// normals interpolated, when all four are valid and within `max_step` of each other in depth;
-/// else the pixel the point projects into, and where that has no depth, the closest valid pixel
-/// of the 3x3 window (`nearest`, as icp::ProjectiveSearch).
-/// Why: the closest of nine noisy pixels is the one whose noise happens to bring it nearest the
-/// model point. Its residuals shrink towards 0 and the fit follows the noise. Interpolated
-/// depth is not chosen by its noise, and averages four pixels' noise. Measured (docs/FACE.md):
-/// ICT, 3 sequences, weight RMSE 0.098 -> 0.077 (with the velocity prior). On exact depth it is
-/// no better than the closest pixel: 0.027 against 0.019 worst weight on the built-in face.
-class SubpixelProjectiveSearch final : public icp::CorrespondenceSearch {
-  public:
-    SubpixelProjectiveSearch(const PointMap& points, const PointMap& normals, const Intrinsics& K,
-                             float max_step, const icp::ProjectiveSearch& nearest)
-        : points_(points), normals_(normals), K_(K), max_step_(max_step), nearest_(&nearest) {}
-    // The max_step gate (1 cm) keeps the interpolation off depth edges (a nose's or chin's
-    // silhouette); 2 mm, inside the noise, left most matches on the fallback: weight RMSE
-    // 0.04 -> 0.08 in FaceTracker.SubpixelLookupFitsNoisyDepthCloser (built-in face).
-    [[nodiscard]] bool has_normals() const override { return true; }
-    [[nodiscard]] bool find(const Eigen::Vector3f& query, float max_distance_sq,
-                            icp::Match& match) const override {
-        float u, v;
-        if (!K_.project(query, u, v)) return false;
-        const int x0 = int(std::floor(u)), y0 = int(std::floor(v));
-        const float a = u - float(x0), b = v - float(y0);
-        bool ok = points_.inside(x0, y0) && points_.inside(x0 + 1, y0 + 1);
-        Eigen::Vector3f p = Eigen::Vector3f::Zero(), n = Eigen::Vector3f::Zero();
-        float zmin = INFINITY, zmax = -INFINITY;
-        for (int k = 0; k < 4 && ok; ++k) {
-            const int x = x0 + (k & 1), y = y0 + (k >> 1);
-            const Eigen::Vector3f& q = points_(x, y);
-            const Eigen::Vector3f& m = normals_(x, y);
-            if (!valid(q) || !valid(m)) {
-                ok = false;
-                break;
-            }
-            const float w = ((k & 1) ? a : 1 - a) * ((k >> 1) ? b : 1 - b);
-            p += w * q, n += w * m;
-            zmin = std::min(zmin, q.z()), zmax = std::max(zmax, q.z());
-        }
-        if (!ok || zmax - zmin > max_step_ || !(n.norm() > 0)) {
-            const int cu = int(std::lround(u)), cv = int(std::lround(v));
-            if (!points_.inside(cu, cv) || !valid(points_(cu, cv)) || !valid(normals_(cu, cv)))
-                return nearest_->find(query, max_distance_sq, match);
-            const float d2 = (points_(cu, cv) - query).squaredNorm();
-            if (d2 > max_distance_sq) return false;
-            match.point = points_(cu, cv);
-            match.normal = normals_(cu, cv);
-            match.distance_sq = d2;
-            match.index = cv * points_.width + cu;
-            return true;
-        }
-        // On the ray: the depth interpolated, not the points (a chord of the surface).
-        p = K_.backproject(u, v, p.z());
-        const float d2 = (p - query).squaredNorm();
-        if (d2 > max_distance_sq) return false;
-        match.point = p;
-        match.normal = n.normalized();
-        match.distance_sq = d2;
-        match.index = int(std::lround(v)) * points_.width + int(std::lround(u));
-        return true;
-    }
-
-  private:
-    const PointMap& points_;
-    const PointMap& normals_;
-    Intrinsics K_;
-    float max_step_;
-    const icp::ProjectiveSearch* nearest_;
-};
-
 }  // namespace
 
 FaceTracker::FaceTracker(const BlendshapeRig& rig, const FaceTrackerConfig& config)
@@ -198,7 +127,7 @@ FaceFrameResult FaceTracker::solve(const PointMap& points, const PointMap& norma
     const double photometric_variance_ratio =
         config_.photometric_weight * (1.5e-3 / 0.02) * (1.5e-3 / 0.02);
     const icp::ProjectiveSearch nearest(points, normals, K, 1);
-    const SubpixelProjectiveSearch subpixel(points, normals, K, 0.01f, nearest);
+    const icp::SubpixelProjectiveSearch subpixel(points, normals, K, 0.01f, nearest);
     const icp::CorrespondenceSearch& search =
         config_.subpixel_lookup ? static_cast<const icp::CorrespondenceSearch&>(subpixel)
                                 : static_cast<const icp::CorrespondenceSearch&>(nearest);
